@@ -1,0 +1,19 @@
+# The two quick-start commands: `make demo` and `make test`. Each sets up .venv itself.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+
+.PHONY: setup demo test bench clean
+setup:
+	@bash scripts/setup.sh
+
+demo: setup
+	@$(VENV)/bin/twinframe run configs/hammer_nail.yaml
+
+test: setup
+	@$(PY) -m pytest
+
+bench: setup
+	@for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) artifacts/objects artifacts/index artifacts/runs artifacts/locks
