@@ -1,0 +1,2 @@
+flow: feature
+task: "please put a nail in the wall"

@@ -1,0 +1,29 @@
+"""One exception tree for the project; the CLI maps it to exit codes and one clear paragraph."""
+
+
+class TwinframeError(Exception):
+    """Base of every error a user may see. The message says what failed, the value seen, and the next step."""
+
+    exit_code = 1
+
+
+class PipelineError(TwinframeError):
+    """A stage could not produce a trustworthy result (exit 1)."""
+
+
+class ConfigError(TwinframeError):
+    """Bad usage, config or input file (exit 2)."""
+
+    exit_code = 2
+
+
+class HardwareError(PipelineError):
+    """The arm link or the arm itself failed or refused."""
+
+
+class SafetyError(PipelineError):
+    """A command would leave the arm's joint limits, workspace or step limit; nothing was sent."""
+
+
+class StoreError(PipelineError):
+    """The artifact store holds a missing or corrupt blob, or cannot be written."""

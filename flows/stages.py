@@ -1,0 +1,103 @@
+"""A stage declared once: inputs, outputs, config model, backend slot, code version, and its cache key."""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import inspect
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any, Callable, Optional
+
+from pydantic import BaseModel
+
+from tasks import codec
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One node of a flow's DAG.
+
+    inputs: names of artifacts it consumes, each `"<stage>.<output>"` or `"input.<name>"` (a file the
+    config names, ingested before the run). outputs: output name -> artifact type. reads: dotted
+    config paths outside `stages.<name>` that change its result (e.g. `task`). code: modules whose
+    source is part of the code version, so editing them invalidates the cache.
+    """
+
+    name: str
+    run: Callable[..., dict[str, Any]]
+    outputs: dict[str, type]
+    inputs: tuple[str, ...] = ()
+    config: Optional[type[BaseModel]] = None
+    slot: Optional[str] = None
+    reads: tuple[str, ...] = ()
+    version: str = "1"
+    code: tuple[str, ...] = ()
+    cached: bool = True
+    doc: str = ""
+
+    def code_version(self) -> str:
+        return f"{self.version}+{_source_hash(self.code)}"
+
+
+@dataclass(frozen=True)
+class KeyParts:
+    """What a cache key is made of, kept in run records so `status` can say why a stage re-runs."""
+
+    stage: str
+    code: str
+    settings: dict
+    backend: dict
+    reads: dict
+    inputs: dict
+
+    def key(self) -> str:
+        blob = codec.json_bytes({"stage": self.stage, "code": self.code, "settings": self.settings,
+                                 "backend": self.backend, "reads": self.reads, "inputs": self.inputs})
+        return "sha256:" + hashlib.sha256(blob).hexdigest()
+
+    def as_dict(self) -> dict:
+        return {"stage": self.stage, "code": self.code, "settings": self.settings, "backend": self.backend,
+                "reads": self.reads, "inputs": self.inputs}
+
+
+def explain_change(old: dict, new: KeyParts) -> str:
+    """Why `new` differs from the key parts of an earlier run of the same stage, in a few words."""
+    if old.get("code") != new.code:
+        return "changed code"
+    reasons = []
+    for label, a, b in (("setting", old.get("settings", {}), new.settings),
+                        ("backend", old.get("backend", {}), new.backend),
+                        ("setting", old.get("reads", {}), new.reads)):
+        changed = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+        reasons += [f"changed {label} {k}" for k in changed]
+    changed_inputs = sorted(k for k in set(old.get("inputs", {})) | set(new.inputs)
+                            if old.get("inputs", {}).get(k) != new.inputs.get(k))
+    reasons += [f"changed input {k}" for k in changed_inputs]
+    return "; ".join(reasons) or "not in the index (removed by gc or found corrupt)"
+
+
+def flat_settings(model: BaseModel | None) -> dict:
+    """A config model as a flat {dotted.field: value} dict of JSON values."""
+    if model is None:
+        return {}
+    return _flatten(model.model_dump(mode="json"))
+
+
+def _flatten(obj: Any, prefix: str = "") -> dict:
+    if isinstance(obj, dict) and obj:
+        out: dict = {}
+        for k, v in obj.items():
+            out |= _flatten(v, f"{prefix}{k}.")
+        return out
+    return {prefix[:-1]: obj}
+
+
+@lru_cache(maxsize=None)
+def _source_hash(modules: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    for name in modules:
+        h.update(inspect.getsource(importlib.import_module(name)).encode())
+    return h.hexdigest()[:12]
+
+
+__all__ = ["Stage", "KeyParts", "explain_change", "flat_settings", "field"]
