@@ -161,8 +161,8 @@ class Run:
                                 f"{sorted(stage.outputs)}; this is a bug in the stage")
         outputs = {}
         for name, artifact in produced.items():
-            digest = self.store.put_artifact(artifact, meta={"stage": stage.name, "output": name,
-                                                             "key": key, "run_id": self.run_id})
+            # The tree holds content only (no run id or time), so equal outputs get equal digests.
+            digest = self.store.put_artifact(artifact, meta={"stage": stage.name, "output": name})
             outputs[name] = digest
             self._loaded[f"{stage.name}.{name}"] = artifact
         if stage.cached:
