@@ -28,13 +28,17 @@ def quantize_servo(servo_deg: np.ndarray) -> np.ndarray:
     return np.sign(s) * np.floor(np.abs(s) + 0.5)
 
 
-def servo_to_pulse(model: ArmModel, servo_deg: np.ndarray) -> np.ndarray:
-    """(6,) servo degrees -> (6,) int64 pulse widths (us), with Arm_Lib's mirroring of servos 2-4, rounded."""
+def servo_to_pulse(model: ArmModel, servo_deg: np.ndarray, rounding: str = "nearest") -> np.ndarray:
+    """(6,) servo degrees -> (6,) int64 pulse widths (us), with Arm_Lib's mirroring of servos 2-4.
+
+    rounding "nearest" gives the closest pulse; "truncate" reproduces Arm_Lib's int() byte for byte.
+    """
     s = np.asarray(servo_deg, dtype=np.float64)
     out = np.empty(6, dtype=np.int64)
     for i, sv in enumerate(model.servos):
         a = sv.range_deg[1] - s[i] if sv.mirrored else s[i]
-        out[i] = int(np.floor(sv.pulse_min_us + sv.pulse_span_us * a / sv.range_deg[1] + 0.5))
+        exact = sv.pulse_min_us + sv.pulse_span_us * a / sv.range_deg[1]
+        out[i] = int(np.floor(exact + 0.5)) if rounding == "nearest" else int(exact)
     return out
 
 

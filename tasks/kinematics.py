@@ -21,6 +21,7 @@ OK, BAD_DIRECTION, DIRECTION_OFF_PLANE, TOO_FAR, TOO_CLOSE, JOINT_LIMIT = range(
 BRANCH_NAMES = ("front/elbow_down", "front/elbow_up", "back/elbow_down", "back/elbow_up")
 _CHUNK = 1 << 16
 _EPS = 1e-12
+_TWO_PI = 2 * np.pi
 
 
 @dataclass(frozen=True)
@@ -42,8 +43,10 @@ class IKResult:
     limits_rad: np.ndarray            # (5, 2)
     joint_names: tuple[str, ...]
 
-    def reason(self, index: int | tuple = 0) -> str:
+    def reason(self, index: int | tuple = ()) -> str:
         """One sentence for one target: "" on success, else what failed with the value and the limit."""
+        if self.reason_code.ndim and index == ():
+            index = 0
         code = int(self.reason_code[index])
         if code == OK:
             return ""
@@ -76,7 +79,7 @@ def fk(model: ArmModel, q: np.ndarray) -> np.ndarray:
 def fk_points(model: ArmModel, q: np.ndarray) -> np.ndarray:
     """q (..., 5) rad -> (..., 5, 3) base, shoulder, elbow, wrist centre and tool point positions (m)."""
     Ts = _chain(model, np.asarray(q, np.float64))
-    pts = [np.zeros(Ts[0].shape[:-2] + (3,))] + [Ts[i][..., :3, 3] for i in (0, 2, 3, 4)]
+    pts = [np.zeros(Ts[0].shape[:-2] + (3,))] + [Ts[i][..., :3, 3] for i in (0, 1, 2, 4)]
     return np.stack(pts, axis=-2)
 
 
@@ -184,87 +187,98 @@ def _ik_flat(model: ArmModel, p: np.ndarray, d: np.ndarray, qc: np.ndarray, tx: 
     lim = model.limits_rad
     code = np.zeros(n, np.int8)
 
-    dn = np.sqrt(np.einsum("ij,ij->i", d, d))
+    dx, dy, d_z = d[:, 0], d[:, 1], d[:, 2]
+    dn = np.sqrt(dx * dx + dy * dy + d_z * d_z)
     code[dn < _EPS] = BAD_DIRECTION
-    d = d / np.maximum(dn, _EPS)[:, None]
     px, py, pz = p[:, 0], p[:, 1], p[:, 2]
     rxy = np.hypot(px, py)
     on_axis = rxy < 1e-9
-    th1 = np.arctan2(py, px)
     if on_axis.any():   # the target fixes no plane: take the one holding the direction, else keep theta1
-        dxy = np.hypot(d[:, 0], d[:, 1])
-        th1 = np.where(on_axis, np.where(dxy > 1e-9, np.arctan2(d[:, 1], d[:, 0]), qc[:, 0] + off[0]), th1)
-    c1, s1 = np.cos(th1), np.sin(th1)
-    d_r = d[:, 0] * c1 + d[:, 1] * s1
-    d_n = -d[:, 0] * s1 + d[:, 1] * c1
-    d_z = d[:, 2]
+        th1 = np.arctan2(py, px)
+        dxy = np.hypot(dx, dy)
+        th1 = np.where(on_axis, np.where(dxy > 1e-9, np.arctan2(dy, dx), qc[:, 0] + off[0]), th1)
+        c1, s1 = np.cos(th1), np.sin(th1)
+    else:
+        th1 = np.arctan2(py, px)
+        c1, s1 = px / rxy, py / rxy
+    d_r = dx * c1 + dy * s1
+    d_n = dy * c1 - dx * s1
     d_in = np.hypot(d_r, d_z)
-    code[(code == OK) & (d_in < 1e-9)] = DIRECTION_OFF_PLANE
+    code[(code == OK) & (d_in < 1e-9 * np.maximum(dn, _EPS))] = DIRECTION_OFF_PLANE
     residual = np.arctan2(np.abs(d_n), d_in)
     d_in = np.maximum(d_in, _EPS)
-    d_r, d_z = d_r / d_in, d_z / d_in
+    d_r = d_r / d_in
+    d_z = d_z / d_in
     r = px * c1 + py * s1
 
     # wrist centre in the arm plane (front branch), relative to the shoulder
     x = r - d5 * d_r
     y = pz - d5 * d_z - d1
     h2 = x * x + y * y
-    wrist = np.sqrt(h2)
-    c3 = (h2 - a2 * a2 - a3 * a3) / (2 * a2 * a3)
+    c3 = (h2 - (a2 * a2 + a3 * a3)) / (2 * a2 * a3)
     code[(code == OK) & (c3 > 1 + 1e-12)] = TOO_FAR
     code[(code == OK) & (c3 < -1 - 1e-12)] = TOO_CLOSE
-    c3 = np.clip(c3, -1.0, 1.0)
+    np.clip(c3, -1.0, 1.0, out=c3)
     s3 = np.sqrt(1.0 - c3 * c3)
-    elbow_s = np.stack([s3, -s3], 1)                                   # (n, 2): elbow down, elbow up
-    t3 = np.arctan2(elbow_s, c3[:, None])                              # DH theta3
-    alpha = np.arctan2(a3 * elbow_s, (a2 + a3 * c3)[:, None])          # (n, 2)
-    beta = np.stack([np.arctan2(y, x), np.arctan2(y, -x)], 1)          # (n, 2): front, back
-    sig4 = np.stack([np.arctan2(d_r, -d_z), np.arctan2(-d_r, -d_z)], 1)
-    t2 = beta[:, :, None] - alpha[:, None, :]                          # (n, base, elbow)
-    t4 = sig4[:, :, None] - t2 - t3[:, None, :]
-    t1 = np.stack([th1, th1 + np.pi], 1)
-
-    q = np.empty((n, 2, 2, 5))
-    q[..., 0] = _wrap(t1 - off[0])[:, :, None]
-    q[..., 1] = _wrap(t2 - off[1])
-    q[..., 2] = _wrap(t3 - off[2])[:, None, :]
-    q[..., 3] = _wrap(t4 - off[3])
-    if tx is None:
-        q[..., 4] = qc[:, 4][:, None, None]
-    else:
-        q[..., 4] = _roll(tx, c1, s1, d_r, d_z, sig4, off[4])[:, :, None]
+    t3d = np.arctan2(s3, c3)                          # DH theta3, elbow down; elbow up is -t3d
+    al = np.arctan2(a3 * s3, a2 + a3 * c3)            # elbow down; elbow up is -al
+    bf = np.arctan2(y, x)                             # front; back is pi - bf
+    sf = np.arctan2(d_r, -d_z)                        # front; back is -sf
+    # candidates: front/down, front/up, back/down, back/up
+    t1f = th1 - off[0]
+    q1 = np.stack([t1f, t1f, t1f + np.pi, t1f + np.pi], 1)
+    t3 = np.stack([t3d, -t3d, t3d, -t3d], 1)
+    t2 = np.stack([bf - al, bf + al, np.pi - bf - al, np.pi - bf + al], 1)
+    sig = np.stack([sf, sf, -sf, -sf], 1)
+    q4 = sig - t2 - t3
+    q2, q3 = t2 - off[1], t3 - off[2]
+    q4 -= off[3]
+    for a in (q1, q2, q3, q4):
+        a -= _TWO_PI * np.rint(a * (1.0 / _TWO_PI))
     lo5 = lim[4, 0]
-    q[..., 4] = lo5 + np.mod(q[..., 4] - lo5, 2 * np.pi)
-    q = q.reshape(n, 4, 5)
-
-    viol = np.maximum(lim[:, 0] - q, 0.0) + np.maximum(q - lim[:, 1], 0.0)     # (n, 4, 5)
-    total = viol.sum(-1)
-    valid = (total == 0.0) & (code == OK)[:, None]
-    dist = np.sum((q - qc[:, None, :]) ** 2, -1)
-    best = np.argmin(np.where(valid, dist, np.inf), 1)
+    if tx is None:
+        q5 = np.repeat((lo5 + np.mod(qc[:, 4] - lo5, _TWO_PI))[:, None], 4, 1)
+    else:
+        roll = _roll(tx, c1, s1, d_r, d_z, sf, off[4])
+        q5 = lo5 + np.mod(np.stack([roll[:, 0], roll[:, 0], roll[:, 1], roll[:, 1]], 1) - lo5, _TWO_PI)
+    qs = (q1, q2, q3, q4, q5)
+    valid = (code == OK)[:, None]
+    for j, a in enumerate(qs):
+        valid = valid & (a >= lim[j, 0]) & (a <= lim[j, 1])
+    dist = sum((a - qc[:, j:j + 1]) ** 2 for j, a in enumerate(qs))
+    dist[~valid] = np.inf
+    best = np.argmin(dist, 1)
     success = valid.any(1)
     rows = np.arange(n)
-    least = np.argmin(total, 1)
-    worst_j = np.argmax(viol[rows, least], 1)
-    code[(code == OK) & ~success] = JOINT_LIMIT
-    q_out = q[rows, best].copy()
+    q_out = np.stack([a[rows, best] for a in qs], 1)
     q_out[~success] = np.nan
+    fail_joint = np.full(n, -1, np.int8)
+    fail_value = np.full(n, np.nan)
+    lim_fail = np.flatnonzero((code == OK) & ~success)
+    code[lim_fail] = JOINT_LIMIT
+    if len(lim_fail):
+        qf = np.stack([a[lim_fail] for a in qs], -1)                       # (k, 4, 5)
+        viol = np.maximum(lim[:, 0] - qf, 0.0) + np.maximum(qf - lim[:, 1], 0.0)
+        least = np.argmin(viol.sum(-1), 1)
+        k = np.arange(len(lim_fail))
+        worst = np.argmax(viol[k, least], 1)
+        fail_joint[lim_fail] = worst
+        fail_value[lim_fail] = qf[k, least, worst]
     used = np.stack([d_r * c1, d_r * s1, d_z], 1)
     return {"success": success, "q": q_out, "branch": np.where(success, best, -1).astype(np.int8),
-            "residual": residual, "dir": used, "code": code,
-            "fail_joint": np.where(code == JOINT_LIMIT, worst_j, -1).astype(np.int8),
-            "fail_value": np.where(code == JOINT_LIMIT, q[rows, least, worst_j], np.nan), "wrist": wrist}
+            "residual": residual, "dir": used, "code": code, "fail_joint": fail_joint,
+            "fail_value": fail_value, "wrist": np.sqrt(h2)}
 
 
-def _roll(tx: np.ndarray, c1, s1, d_r, d_z, sig4: np.ndarray, off5: float) -> np.ndarray:
-    """theta5 (n, 2 base branches) putting the tool x axis nearest to tx."""
-    out = np.empty(sig4.shape)
+def _roll(tx: np.ndarray, c1, s1, d_r, d_z, sf: np.ndarray, off5: float) -> np.ndarray:
+    """theta5 (n, 2 base branches: front, back) putting the tool x axis nearest to tx."""
+    out = np.empty((len(sf), 2))
+    z4 = np.stack([d_r * c1, d_r * s1, d_z], 1)
+    ez = np.array([0.0, 0.0, 1.0])
     for b, sgn in enumerate((1.0, -1.0)):
         er = np.stack([sgn * c1, sgn * s1, np.zeros_like(c1)], 1)
-        ez = np.array([0.0, 0.0, 1.0])
-        cs, sn = np.cos(sig4[:, b]), np.sin(sig4[:, b])
-        x4 = cs[:, None] * er + sn[:, None] * ez
-        z4 = np.stack([d_r * c1, d_r * s1, d_z], 1)
+        sig = sgn * sf
+        x4 = np.cos(sig)[:, None] * er + np.sin(sig)[:, None] * ez
         y4 = np.cross(z4, x4)
         out[:, b] = np.arctan2(np.einsum("ij,ij->i", tx, y4), np.einsum("ij,ij->i", tx, x4)) - off5
     return out
