@@ -84,10 +84,8 @@ class KnowledgeBase:
                               "backends.interpret.path at a folder like configs/knowledge")
         tasks: list[KnowledgeTask] = []
         synonyms: dict[str, list[str]] = {}
-        h = hashlib.sha256()
         for f in files:
             text = f.read_bytes()
-            h.update(f.name.encode() + b"\0" + text)
             try:
                 kf = _KnowledgeFile.model_validate(yaml.safe_load(text) or {})
             except (yaml.YAMLError, ValidationError) as e:
@@ -99,7 +97,7 @@ class KnowledgeBase:
         dupes = sorted({i for i in ids if ids.count(i) > 1})
         if dupes:
             raise ConfigError(f"knowledge base {folder} defines task ids more than once: {', '.join(dupes)}")
-        return cls(tasks, synonyms, h.hexdigest()[:16])
+        return cls(tasks, synonyms, folder_fingerprint(folder))
 
     def concepts(self, text: str) -> str:
         """Text -> space-separated concept tokens (synonyms mapped, stopwords dropped)."""
@@ -146,9 +144,10 @@ class KnowledgeInterpreter:
         self.settings = settings
         self.kb = KnowledgeBase.load(settings.path or DEFAULT_KNOWLEDGE_DIR)
 
-    def fingerprint(self) -> str:
-        """Part of the cache key: editing the knowledge base re-runs interpret."""
-        return self.kb.fingerprint
+    @classmethod
+    def fingerprint_settings(cls, settings: "KnowledgeInterpreter.Settings") -> str:
+        """Part of the cache key, cheap to compute: editing the knowledge base re-runs interpret."""
+        return folder_fingerprint(settings.path or DEFAULT_KNOWLEDGE_DIR)
 
     def interpret(self, request: str) -> TaskSpec:
         if not request.strip():
@@ -175,6 +174,13 @@ class KnowledgeInterpreter:
 
     def rank(self, request: str) -> list[Match]:
         return self.kb.rank(request)
+
+
+def folder_fingerprint(folder: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(Path(folder).glob("*.yaml")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _differs(a: KnowledgeTask, b: KnowledgeTask) -> bool:

@@ -1,0 +1,54 @@
+"""Shared fixtures: a local Prefect server for tests that run flows through the CLI, and paths."""
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="session")
+def prefect_api(tmp_path_factory):
+    """A Prefect server of the test session's own on loopback; subprocesses inherit PREFECT_API_URL."""
+    from flows import prefect_env
+
+    home = tmp_path_factory.mktemp("prefect-home")
+    os.environ["TWINFRAME_PREFECT_HOME"] = str(home)
+    port = _free_port()
+    prefect_env.ensure_server(port)
+    os.environ["PREFECT_API_URL"] = f"http://127.0.0.1:{port}/api"
+    yield os.environ["PREFECT_API_URL"]
+    prefect_env.stop_server()
+
+
+@pytest.fixture
+def cli(prefect_api, tmp_path):
+    """Run `twinframe ...` in a subprocess with its own store; returns CompletedProcess."""
+    store = tmp_path / "store"
+
+    def run(*args, cwd=None, timeout=300):
+        env = dict(os.environ, TWINFRAME_STORE=str(store))
+        return subprocess.run([sys.executable, "-m", "flows.cli", *map(str, args)], cwd=cwd or REPO, env=env,
+                              capture_output=True, text=True, timeout=timeout)
+    run.store = store
+    return run
+
+
+@pytest.fixture
+def shared_data():
+    real = SHARED / "data" / "real"
+    if not real.is_dir():
+        pytest.skip("the development data folder shared/data/real is not present next to the repository")
+    return real

@@ -1,0 +1,76 @@
+"""interpret with the knowledge base: paraphrases and synonyms map to the right task; misses say why."""
+from __future__ import annotations
+
+import pytest
+
+from flows.errors import PipelineError
+from tasks.interpret import InterpretConfig, interpret
+from tasks.models.knowledge import KnowledgeBase, KnowledgeInterpreter, DEFAULT_KNOWLEDGE_DIR
+
+
+@pytest.fixture(scope="module")
+def backend():
+    return KnowledgeInterpreter(KnowledgeInterpreter.Settings())
+
+
+@pytest.mark.parametrize("request_text, task_id", [
+    ("please put a nail in the wall", "hammer_nail"),
+    ("drive this nail into the board", "hammer_nail"),
+    ("bang that tack into the fence", "hammer_nail"),
+    ("set the cup down on the desk", "mug_place"),
+    ("put my coffee cup down on the counter", "mug_place"),
+    ("pour water into the cup", "mug_fill"),
+    ("empty the mug into the sink", "mug_pour"),
+    ("tighten this bolt", "screwdriver_screw"),
+    ("drive the screw into the board", "screwdriver_screw"),
+    ("slice the tomato", "knife_cut"),
+    ("flip the burger", "spatula_flip"),
+    ("season my salad", "salt_dispense"),
+    ("bore a hole in the beam", "drill_hole"),
+])
+def test_paraphrases_map_to_the_right_task(backend, request_text, task_id):
+    spec = interpret(request_text, InterpretConfig(), backend)
+    assert spec.task_id == task_id
+
+
+def test_taskspec_carries_the_papers_prompts(backend):
+    spec = interpret("please put a nail in the wall", InterpretConfig(), backend)
+    assert (spec.tool, spec.target, spec.action, spec.feature_type) == ("hammer", "nail", "hammering", "plane")
+    assert "striking face" in spec.image_prompt and "white background" in spec.image_prompt
+    assert spec.detection_query == "Where is 'the hammer surface which touches the nail' in the image?"
+
+
+def test_unmatched_request_names_the_closest_tasks_and_how_to_add_one(backend):
+    with pytest.raises(PipelineError) as e:
+        interpret("make me a sandwich", InterpretConfig(), backend)
+    msg = str(e.value)
+    assert "no task in the knowledge base matches" in msg and "closest:" in msg
+    assert "configs/knowledge/" in msg
+
+
+def test_ambiguous_request_is_an_error_naming_both(tmp_path):
+    (tmp_path / "kb.yaml").write_text("""
+tasks:
+  - {id: a, tool: hammer, target: nail, action: x, feature: f, feature_key: striking_face, feature_type: plane,
+     examples: [use the tool], image_prompt: p, detection_query: q}
+  - {id: b, tool: mug, target: table, action: y, feature: g, feature_key: bottom, feature_type: plane,
+     examples: [use the tool], image_prompt: p, detection_query: q}
+""")
+    b = KnowledgeInterpreter(KnowledgeInterpreter.Settings(path=tmp_path))
+    with pytest.raises(PipelineError, match="ambiguous between"):
+        b.interpret("use the tool")
+
+
+def test_knowledge_base_covers_the_required_tasks():
+    kb = KnowledgeBase.load(DEFAULT_KNOWLEDGE_DIR)
+    assert len(kb.tasks) >= 8 and len({t.tool for t in kb.tasks}) >= 6
+
+
+def test_editing_the_knowledge_base_changes_its_fingerprint(tmp_path):
+    (tmp_path / "kb.yaml").write_text(
+        "tasks:\n  - {id: a, tool: hammer, target: nail, action: x, feature: f, feature_key: k, "
+        "feature_type: plane, examples: [hit it], image_prompt: p, detection_query: q}\n")
+    s = KnowledgeInterpreter.Settings(path=tmp_path)
+    before = KnowledgeInterpreter.fingerprint_settings(s)
+    (tmp_path / "kb.yaml").write_text((tmp_path / "kb.yaml").read_text().replace("hit it", "strike it"))
+    assert KnowledgeInterpreter.fingerprint_settings(s) != before
