@@ -21,7 +21,7 @@ def run_flow(run: Run, name: str) -> None:
     @flow(name=f"twinframe-{run.flow.name}", flow_run_name=f"{name}-{run.run_id}", persist_result=False,
           validate_parameters=False, log_prints=False)
     def feature_flow() -> None:
-        task(run.ingest, name="ingest", cache_policy=NO_CACHE, persist_result=False)()
+        task(run.ingest, name="ingest", task_run_name="ingest", cache_policy=NO_CACHE, persist_result=False)()
         for stage in run.selected():
             stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
 
