@@ -329,6 +329,18 @@ class Picture(Artifact):
         return cls(codec.png_load(data), name.rsplit(".", 1)[0])
 
 
+class ModelLog(JsonArtifact):
+    """Every request a model backend sent and the reply it got, with secrets removed.
+
+    Each exchange: {"backend", "url", "attempt", "status", "seconds", "request", "reply", "error"};
+    images in requests are replaced by their SHA-256 and size. Offline backends leave it empty.
+    """
+
+    type_name: ClassVar[str] = "modellog"
+    backend: str
+    exchanges: list[dict] = []
+
+
 ARTIFACT_TYPES: dict[str, type] = {}
 
 
@@ -338,9 +350,10 @@ def register_type(cls: type) -> type:
     return cls
 
 
-for _cls in (TaskSpec, TwinSet, Detections, Masks, Scores, TwinFeature, PointCloud, FeatureFrame, Picture):
+for _cls in (TaskSpec, TwinSet, Detections, Masks, Scores, TwinFeature, PointCloud, FeatureFrame, Picture,
+             ModelLog):
     register_type(_cls)
 
 __all__ = ["Artifact", "JsonArtifact", "TaskSpec", "Mesh", "Camera", "TwinView", "TwinScene", "TwinSet",
            "ViewBox", "Detections", "Masks", "CandidateScore", "Scores", "PointCloud", "FeatureFrame",
-           "TwinFeature", "Picture", "FeatureType", "register_type", "ARTIFACT_TYPES"]
+           "TwinFeature", "Picture", "ModelLog", "FeatureType", "register_type", "ARTIFACT_TYPES"]
