@@ -6,9 +6,11 @@ download. Foundation-model adapters are listed after it.
 from __future__ import annotations
 
 from tasks.models.knowledge import KnowledgeInterpreter
+from tasks.models.procedural import ProceduralTwin
 
 FEATURE_SLOTS: dict[str, dict[str, type]] = {
     "interpret": {"knowledge": KnowledgeInterpreter},
+    "twin": {"procedural": ProceduralTwin},
 }
 
 POINTING_SLOTS: dict[str, dict[str, type]] = {}

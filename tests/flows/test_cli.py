@@ -24,6 +24,7 @@ def test_run_json_prints_only_the_contract_object(cli, tmp_path):
     assert out["flow"] == "feature"
     assert out["stages"][0]["name"] == "interpret" and out["stages"][0]["status"] == "ran"
     assert out["stages"][0]["outputs"]["taskspec"].startswith("sha256:")
+    assert set(out["stages"][0]["outputs"]) == {"taskspec", "modellog"}
     assert out["task"] == {"request": "please put a nail in the wall", "tool": "hammer", "target": "nail",
                            "action": "hammering", "feature_type": "plane", "feature": "striking face",
                            "task_id": "hammer_nail"}
