@@ -241,13 +241,13 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-_EXTRA_COMMANDS: list = []
+def _extra_commands() -> list:
+    """Subcommands that live in their own modules, each exposing add_command(subparsers)."""
+    from flows import cli_capture
+    return [cli_capture.add_command]
 
 
-def extra_command(fn):
-    """Register a function that adds a subcommand (arm, capture, point, doctor live in their own modules)."""
-    _EXTRA_COMMANDS.append(fn)
-    return fn
+_EXTRA_COMMANDS = _extra_commands()
 
 
 if __name__ == "__main__":

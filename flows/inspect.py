@@ -15,7 +15,7 @@ def list_artifacts(store: ArtifactStore, run_id: str | None = None) -> list[dict
     rows = []
     runs = list(reversed(store.iter_runs()))
     if run_id:
-        runs = [r for r in runs if r["run_id"].startswith(run_id)]
+        runs = runs if run_id == "latest" else [r for r in runs if r["run_id"].startswith(run_id)]
         if not runs:
             raise ConfigError(f"no stored run starts with {run_id!r}; list runs with `twinframe artifacts ls`")
         runs = runs[:1]
