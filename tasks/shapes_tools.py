@@ -34,8 +34,11 @@ def hammer(p: dict[str, float], parts: Parts) -> None:
     """Wooden handle along +z, steel head along x: neck and striking face at +x, claw at -x."""
     zt = p["handle_length"]
     r = p["handle_radius"]
+    r_eye = min(0.8 * r, 0.42 * p["head_width"])             # the handle end wedged inside the head's eye
+    z_eye = zt - 0.5 * p["head_height"]
     prof = [(0, 0), (1.05 * r, 0), (1.12 * r, 0.012), (1.15 * r, 0.2 * zt), (1.0 * r, 0.55 * zt),
-            (0.8 * r, 0.88 * zt), (0.85 * r, zt + 0.3 * p["head_height"]), (0, zt + 0.3 * p["head_height"])]
+            (0.8 * r, min(0.88 * zt, z_eye - 0.01)), (r_eye, z_eye), (r_eye, zt + 0.3 * p["head_height"]),
+            (0, zt + 0.3 * p["head_height"])]
     parts.add("handle", lathe(prof, 24))
     ex = p["eye_length"]
     parts.add("head", box((ex, p["head_width"], p["head_height"]), (0, 0, zt)))
