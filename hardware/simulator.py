@@ -83,6 +83,7 @@ class SimulatedDofbot:
         pose = self.model.pose_servo_deg(self.start_pose)
         self._servos = [_Servo(float(a), float(a)) for a in pose]
         self._torque = True
+        self._jammed: dict[int, float] = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
@@ -140,6 +141,18 @@ class SimulatedDofbot:
         t = time.monotonic()
         with self._lock:
             return np.array([s.at(t) for s in self._servos])
+
+    def jam(self, servo_id: int, at_deg: Optional[float] = None) -> None:
+        """Fault injection: servo_id stops moving (stays at at_deg, default where it is); None frees it."""
+        with self._lock:
+            if at_deg is None and servo_id in self._jammed:
+                del self._jammed[servo_id]
+                return
+            s = self._servos[servo_id - 1]
+            here = s.at(time.monotonic()) if at_deg is None else float(at_deg)
+            s.start = s.target = here
+            s.duration_s = 0.0
+            self._jammed[servo_id] = here
 
     def moves(self) -> list[list[float]]:
         """The servo angles of every accepted six-servo move, in order."""
@@ -205,6 +218,8 @@ class SimulatedDofbot:
             if not self._torque:
                 return
             for sid, a in zip(ids, angles):
+                if sid in self._jammed:
+                    continue
                 s = self._servos[sid - 1]
                 lo, hi = self._ranges[sid - 1]
                 s.start, s.target, s.t0, s.duration_s = s.at(t), float(min(max(a, lo), hi)), t, time_ms / 1000.0
