@@ -88,6 +88,8 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
     store = store or open_store(loaded.cfg)
     run = Run(loaded.flow, loaded.cfg, store, config_id=loaded.config_id, from_stage=from_stage,
               to_stage=to_stage, progress=progress)
+    run.ingest()                     # input files are read and checked before any stage or Prefect starts
+    run.check_inputs()
     error = None
     try:
         if use_prefect:
@@ -96,7 +98,6 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
             from flows.prefect_flows import run_flow
             run_flow(run, name=Path(loaded.config_id).stem)
         else:
-            run.ingest()
             for stage in run.selected():
                 run.execute_stage(stage)
     except TwinframeError as e:

@@ -4,10 +4,10 @@ Each stage's `run` adapter only unpacks named inputs and calls the pure function
 """
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Optional
 
 from flows import backends
-from flows.config import register_union_tags
+from flows.config import RealObject, register_union_tags
 from flows.runner import FlowDef
 from flows.stages import Stage
 from flows.store import ArtifactStore
@@ -50,7 +50,12 @@ TWIN = Stage(
 
 
 def _feature_ingest(cfg, store: ArtifactStore) -> dict[str, str]:
-    return {}
+    """The real object's capture, read once per run and stored as a PointCloud artifact."""
+    if cfg.real_object is None:
+        return {}
+    from tasks.cloud_io import load_point_cloud
+    cloud, _dropped = load_point_cloud(cfg.real_object.point_cloud)
+    return {"input.cloud": store.put_artifact(cloud, meta={"stage": "input", "output": "cloud"})}
 
 
 def _feature_summary(cfg, get: Callable[[str], Any]) -> dict:
@@ -69,6 +74,8 @@ FEATURE = FlowDef(
     slots=backends.FEATURE_SLOTS,
     ingest=_feature_ingest,
     summarize=_feature_summary,
+    extra_fields={"real_object": (Optional[RealObject], None)},
+    input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres)"},
 )
 
 FLOWS = {"feature": FEATURE}

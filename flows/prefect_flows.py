@@ -14,14 +14,13 @@ from flows.runner import Run
 
 
 def run_flow(run: Run, name: str) -> None:
-    """Execute a Run's selected stages as tasks of one Prefect flow run; stage errors propagate."""
+    """Execute a Run's selected stages as tasks of one Prefect flow run (inputs already ingested)."""
 
     stage_task = task(run.execute_stage, cache_policy=NO_CACHE, persist_result=False, retries=0)
 
     @flow(name=f"twinframe-{run.flow.name}", flow_run_name=f"{name}-{run.run_id}", persist_result=False,
           validate_parameters=False, log_prints=False)
     def feature_flow() -> None:
-        task(run.ingest, name="ingest", task_run_name="ingest", cache_policy=NO_CACHE, persist_result=False)()
         for stage in run.selected():
             stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
 

@@ -44,6 +44,7 @@ class FlowDef:
     ingest: Callable[[Any, ArtifactStore], dict[str, str]]      # cfg -> {"input.x": digest}
     summarize: Callable[[Any, Callable[[str], Any]], dict]      # cfg, get(artifact name) -> JSON keys
     extra_fields: dict = field(default_factory=dict)
+    input_hints: dict = field(default_factory=dict)           # "input.x" -> the config field that gives it
 
     def stage(self, name: str) -> Stage:
         for s in self.stages:
@@ -83,6 +84,15 @@ class Run:
 
     def ingest(self) -> None:
         self.digests.update(self.flow.ingest(self.cfg, self.store))
+
+    def check_inputs(self) -> None:
+        """Every input file a selected stage needs is given (ConfigError before anything runs)."""
+        for stage in self.selected():
+            for name in stage.inputs:
+                if name.startswith("input.") and name not in self.digests:
+                    hint = self.flow.input_hints.get(name, name)
+                    raise ConfigError(f"{stage.name} needs {hint}, which the config does not give; add it, "
+                                      f"or stop before {stage.name} with --to")
 
     def key_parts(self, stage: Stage) -> KeyParts:
         stage_cfg = getattr(self.cfg.stages, stage.name, None) if stage.config else None

@@ -2,8 +2,7 @@
 from __future__ import annotations
 
 import hashlib
-import importlib
-import inspect
+import importlib.util
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, Callable, Optional
@@ -94,9 +93,14 @@ def _flatten(obj: Any, prefix: str = "") -> dict:
 
 @lru_cache(maxsize=None)
 def _source_hash(modules: tuple[str, ...]) -> str:
+    """Hash of the modules' source files, read without importing them (a cached run stays light)."""
     h = hashlib.sha256()
     for name in modules:
-        h.update(inspect.getsource(importlib.import_module(name)).encode())
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.origin:
+            raise ValueError(f"stage code module {name!r} cannot be found")
+        with open(spec.origin, "rb") as f:
+            h.update(name.encode() + b"\0" + f.read())
     return h.hexdigest()[:12]
 
 

@@ -34,10 +34,10 @@ def test_run_json_prints_only_the_contract_object(cli, tmp_path):
 
 
 def test_prefect_keeps_a_record_of_every_stage(cli, tmp_path, prefect_api):
-    out = json.loads(cli("run", write(tmp_path), "--json", "--to", "interpret").stdout)
+    out = json.loads(cli("run", write(tmp_path), "--json", "--to", "twin").stdout)
     names = set()
     deadline = time.monotonic() + 20
-    while time.monotonic() < deadline and "interpret" not in names:
+    while time.monotonic() < deadline and "twin" not in names:
         flows = httpx.post(f"{prefect_api}/flow_runs/filter",
                            json={"flow_runs": {"name": {"like_": out["run_id"]}}}).json()
         if flows:
@@ -45,7 +45,7 @@ def test_prefect_keeps_a_record_of_every_stage(cli, tmp_path, prefect_api):
                                json={"flow_runs": {"id": {"any_": [flows[0]["id"]]}}}).json()
             names = {t["name"] for t in tasks if t["state_type"] == "COMPLETED"}
         time.sleep(0.5)
-    assert {"ingest", "interpret"} <= names
+    assert {"interpret", "twin"} <= names
 
 
 def test_bad_yaml_exits_2_and_names_the_problem(cli, tmp_path):
