@@ -329,6 +329,24 @@ class Picture(Artifact):
         return cls(codec.png_load(data), name.rsplit(".", 1)[0])
 
 
+@dataclass(frozen=True)
+class Pictures(Artifact):
+    """Several pictures stored together, e.g. each twin image with its box, mask and score drawn."""
+
+    type_name: ClassVar[str] = "pictures"
+    pictures: tuple[Picture, ...]
+
+    def parts(self) -> dict[str, bytes]:
+        out: dict[str, bytes] = {}
+        for p in self.pictures:
+            out |= p.parts()
+        return out
+
+    @classmethod
+    def from_parts(cls, parts: dict[str, bytes]) -> "Pictures":
+        return cls(tuple(Picture.from_parts({k: v}) for k, v in sorted(parts.items())))
+
+
 class ModelLog(JsonArtifact):
     """Every request a model backend sent and the reply it got, with secrets removed.
 
@@ -351,9 +369,9 @@ def register_type(cls: type) -> type:
 
 
 for _cls in (TaskSpec, TwinSet, Detections, Masks, Scores, TwinFeature, PointCloud, FeatureFrame, Picture,
-             ModelLog):
+             Pictures, ModelLog):
     register_type(_cls)
 
 __all__ = ["Artifact", "JsonArtifact", "TaskSpec", "Mesh", "Camera", "TwinView", "TwinScene", "TwinSet",
            "ViewBox", "Detections", "Masks", "CandidateScore", "Scores", "PointCloud", "FeatureFrame",
-           "TwinFeature", "Picture", "ModelLog", "FeatureType", "register_type", "ARTIFACT_TYPES"]
+           "TwinFeature", "Picture", "Pictures", "ModelLog", "FeatureType", "register_type", "ARTIFACT_TYPES"]
