@@ -51,6 +51,15 @@ class RealObject(BaseModel):
         return v
 
 
+def arm_config_model():
+    """`arm:` of a run config: the arm model file plus how to reach the arm (hardware.dispatch)."""
+    from hardware.dispatch import DispatchConfig
+
+    class ArmConfig(DispatchConfig):
+        model: Optional[Path] = None       # arm model YAML; None = configs/arms/dofbot.yaml
+    return ArmConfig
+
+
 def backend_field(classes: dict[str, type]) -> tuple[Any, Any]:
     """The pydantic field of one backend slot: a discriminated union of its backends' Settings,
     where a bare string is the backend's name with its default settings."""

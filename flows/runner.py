@@ -15,7 +15,7 @@ from typing import Any, Callable, Optional
 from pydantic import BaseModel
 
 from flows.errors import ConfigError, PipelineError, StoreError, TwinframeError
-from flows.stages import KeyParts, Stage, explain_change, flat_settings
+from flows.stages import KeyParts, Stage, StageFailed, explain_change, flat_settings
 from flows.store import ArtifactStore
 
 
@@ -80,7 +80,8 @@ class Run:
 
     # ------------------------------------------------------------------ planning
     def selected(self) -> list[Stage]:
-        return list(self.flow.stages[: self.to_i + 1])
+        return [s for s in self.flow.stages[: self.to_i + 1]
+                if s.when is None or _get_path(self.cfg, s.when) is not None]
 
     def ingest(self) -> None:
         self.digests.update(self.flow.ingest(self.cfg, self.store))
@@ -164,7 +165,14 @@ class Run:
         inputs = {name: self.get(name) for name in stage.inputs}
         stage_cfg = getattr(self.cfg.stages, stage.name) if stage.config else None
         backend = self._backend(stage.slot) if stage.slot else None
-        produced = stage.run(inputs=inputs, cfg=stage_cfg, backend=backend, run_cfg=self.cfg)
+        try:
+            produced = stage.run(inputs=inputs, cfg=stage_cfg, backend=backend, run_cfg=self.cfg)
+        except StageFailed as failed:              # keep what it has (e.g. what reached the arm), unindexed
+            for name, artifact in failed.outputs.items():
+                self.digests[f"{stage.name}.{name}"] = self.store.put_artifact(
+                    artifact, meta={"stage": stage.name, "output": name})
+                self._loaded[f"{stage.name}.{name}"] = artifact
+            raise failed.error from None
         unexpected = set(produced) ^ set(stage.outputs)
         if unexpected:
             raise PipelineError(f"{stage.name} produced outputs {sorted(produced)} but declares "

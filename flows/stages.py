@@ -32,10 +32,20 @@ class Stage:
     version: str = "1"
     code: tuple[str, ...] = ()
     cached: bool = True
+    when: Optional[str] = None     # a config path that must be set for the stage to run (e.g. "arm")
     doc: str = ""
 
     def code_version(self) -> str:
         return f"{self.version}+{_source_hash(self.code)}"
+
+
+class StageFailed(Exception):
+    """Raised by a stage adapter that failed but has outputs worth keeping (what was sent to an arm):
+    the runner stores them, not in the index, then raises `error`."""
+
+    def __init__(self, error: Exception, outputs: dict):
+        super().__init__(str(error))
+        self.error, self.outputs = error, outputs
 
 
 @dataclass(frozen=True)
@@ -104,4 +114,4 @@ def _source_hash(modules: tuple[str, ...]) -> str:
     return h.hexdigest()[:12]
 
 
-__all__ = ["Stage", "KeyParts", "explain_change", "flat_settings", "field"]
+__all__ = ["Stage", "StageFailed", "KeyParts", "explain_change", "flat_settings", "field"]
