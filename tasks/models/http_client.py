@@ -80,6 +80,9 @@ class HttpClient:
         return None
 
     def url(self, path: str) -> str:
+        """base_url joined with `path`; an empty path is base_url itself (an endpoint given whole)."""
+        if not path:
+            return self.settings.base_url
         return self.settings.base_url.rstrip("/") + "/" + path.lstrip("/")
 
     def post_json(self, path: str, body: dict, headers: dict[str, str]) -> dict:
