@@ -5,7 +5,12 @@ download. Foundation-model adapters are listed after it.
 """
 from __future__ import annotations
 
+from tasks.models import anthropic_backend as _claude
+from tasks.models import openai_backend as _openai
+from tasks.models import openai_compatible as _compat
 from tasks.models.knowledge import KnowledgeInterpreter
+from tasks.models.sam2_backend import Sam2Segmenter
+from tasks.models.sf3d_backend import Sf3dReconstructor
 from tasks.models.procedural import ProceduralTwin
 
 FEATURE_SLOTS: dict[str, dict[str, type]] = {
@@ -18,3 +23,30 @@ POINTING_SLOTS: dict[str, dict[str, type]] = {}
 
 def all_kinds() -> set[str]:
     return {kind for slots in (FEATURE_SLOTS, POINTING_SLOTS) for table in slots.values() for kind in table}
+
+
+# Foundation-model adapters (issue 6), added after each slot's offline default, which stays first and the
+# default; a slot joins here once its offline default is in the tables above.
+FOUNDATION_SLOTS: dict[str, dict[str, type]] = {
+    "interpret": {"anthropic": _claude.ClaudeInterpreter, "openai": _openai.OpenAIInterpreter,
+                  "openai-compatible": _compat.CompatibleInterpreter},
+    "twin": {"openai": _openai.DalleTwin},
+    "detect": {"openai": _openai.OpenAIDetector, "openai-compatible": _compat.CompatibleDetector},
+    "segment": {"sam2": Sam2Segmenter},
+    "score": {"anthropic": _claude.ClaudeScorer, "openai": _openai.OpenAIScorer,
+              "openai-compatible": _compat.CompatibleScorer},
+    "reconstruct": {"sf3d": Sf3dReconstructor},
+    "quadrant": {"anthropic": _claude.ClaudeQuadrant, "openai": _openai.OpenAIQuadrant,
+                 "openai-compatible": _compat.CompatibleQuadrant},
+}
+
+
+def _add_foundation(slots: dict[str, dict[str, type]]) -> None:
+    for slot, table in FOUNDATION_SLOTS.items():
+        if slot in slots and slots[slot]:
+            for kind, cls in table.items():
+                slots[slot].setdefault(kind, cls)
+
+
+_add_foundation(FEATURE_SLOTS)
+_add_foundation(POINTING_SLOTS)
