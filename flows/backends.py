@@ -12,10 +12,18 @@ from tasks.models.knowledge import KnowledgeInterpreter
 from tasks.models.sam2_backend import Sam2Segmenter
 from tasks.models.sf3d_backend import Sf3dReconstructor
 from tasks.models.procedural import ProceduralTwin
+from tasks.models.contact_geometry import ContactGeometryDetector
+from tasks.models.depth_lift import DepthLift
+from tasks.models.geometric_quality import GeometricQualityScorer
+from tasks.models.grabcut import GrabCutSegmenter
 
 FEATURE_SLOTS: dict[str, dict[str, type]] = {
     "interpret": {"knowledge": KnowledgeInterpreter},
     "twin": {"procedural": ProceduralTwin},
+    "detect": {"contact-geometry": ContactGeometryDetector},
+    "segment": {"grabcut": GrabCutSegmenter},
+    "score": {"geometric-quality": GeometricQualityScorer},
+    "reconstruct": {"depth-lift": DepthLift},
 }
 
 POINTING_SLOTS: dict[str, dict[str, type]] = {}

@@ -26,6 +26,9 @@ def main(argv: Optional[list[str]] = None) -> int:
             traceback.print_exc()
         print(f"twinframe: {e}", file=sys.stderr)
         return e.exit_code
+    except BrokenPipeError:                  # `twinframe ... | head`: the reader left, nothing to report
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("twinframe: interrupted; the store keeps every stage that finished", file=sys.stderr)
         return 130

@@ -6,6 +6,7 @@ overrides apply before validation, and relative paths resolve against the config
 from __future__ import annotations
 
 import difflib
+import warnings
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional, Union
 
@@ -73,7 +74,9 @@ def backend_field(classes: dict[str, type]) -> tuple[Any, Any]:
 def build_run_model(flow: str, stages, slots: dict[str, dict[str, type]], extra_fields: dict) -> type[BaseModel]:
     """The config model of one flow, made from its DAG's stage configs and backend slots."""
     stage_fields = {s.name: (s.config, Field(default_factory=s.config)) for s in stages if s.config}
-    stages_model = create_model(f"{flow.title()}Stages", __config__=FROZEN, **stage_fields)
+    with warnings.catch_warnings():      # the stage "register" shadows ABC.register, harmlessly
+        warnings.filterwarnings("ignore", message='Field name "register"')
+        stages_model = create_model(f"{flow.title()}Stages", __config__=FROZEN, **stage_fields)
     backend_fields = {slot: backend_field(classes) for slot, classes in slots.items()}
     backends_model = create_model(f"{flow.title()}Backends", __config__=FROZEN, **backend_fields)
     return create_model(

@@ -7,13 +7,21 @@ from __future__ import annotations
 from typing import Any, Callable, Optional
 
 from flows import backends
-from flows.config import RealObject, register_union_tags
+from flows.config import RealObject, arm_config_model, register_union_tags
 from flows.runner import FlowDef
 from flows.stages import Stage
 from flows.store import ArtifactStore
+from tasks import detect as detect_mod
+from tasks import frame as frame_mod
 from tasks import interpret as interpret_mod
+from tasks import motion as motion_mod
+from tasks import reconstruct as reconstruct_mod
+from tasks import register as register_mod
+from tasks import score as score_mod
+from tasks import segment as segment_mod
 from tasks import twin as twin_mod
-from tasks.artifacts import ModelLog, TaskSpec, TwinSet
+from tasks.artifacts import (Detections, FeatureFrame, Masks, ModelLog, Picture, Pictures, PointCloud, Scores,
+                             TaskSpec, TwinFeature, TwinSet)
 
 SHAPES = ("tasks.shapes", "tasks.shapes_prims", "tasks.shapes_tools", "tasks.shapes_targets")
 
@@ -49,6 +57,126 @@ TWIN = Stage(
     doc="TaskSpec -> four twin images (+ depth, cameras, part ids)")
 
 
+def _run_detect(inputs, cfg, backend, run_cfg):
+    dets = detect_mod.detect(inputs["twin.twins"], inputs["interpret.taskspec"], cfg, backend)
+    return with_log(backend, {"detections": dets})
+
+
+DETECT = Stage(
+    name="detect", run=_run_detect, outputs={"detections": Detections, "modellog": ModelLog},
+    inputs=("twin.twins", "interpret.taskspec"), config=detect_mod.DetectConfig, slot="detect",
+    code=("tasks.detect", "tasks.models.contact_geometry"),
+    doc="twin images + relation query -> a box per image (or why there is none)")
+
+
+def _run_segment(inputs, cfg, backend, run_cfg):
+    return with_log(backend, {"masks": segment_mod.segment(inputs["twin.twins"], inputs["detect.detections"], cfg, backend)})
+
+
+SEGMENT = Stage(
+    name="segment", run=_run_segment, outputs={"masks": Masks, "modellog": ModelLog},
+    inputs=("twin.twins", "detect.detections"), config=segment_mod.SegmentConfig, slot="segment",
+    code=("tasks.segment", "tasks.models.grabcut"),
+    doc="image + box -> a mask per image")
+
+
+def _run_score(inputs, cfg, backend, run_cfg):
+    from tasks.overlays import contact_sheet, overlay
+
+    twins, dets, masks = inputs["twin.twins"], inputs["detect.detections"], inputs["segment.masks"]
+    scores = score_mod.score(twins, masks, inputs["interpret.taskspec"], cfg, backend)
+    by_view = {c.view: c for c in scores.candidates}
+    boxes = {b.view: b for b in dets.boxes}
+    overlays = Pictures(tuple(
+        overlay(v, boxes.get(i), masks.masks[i], by_view.get(i), chosen=(i == scores.chosen), name=f"overlay_{i}")
+        for i, v in enumerate(twins.views)))
+    return with_log(backend, {"scores": scores, "overlays": overlays,
+                              "sheet": contact_sheet(twins, dets, masks, scores)})
+
+
+SCORE = Stage(
+    name="score", run=_run_score,
+    outputs={"scores": Scores, "overlays": Pictures, "sheet": Picture, "modellog": ModelLog},
+    inputs=("twin.twins", "detect.detections", "segment.masks", "interpret.taskspec"),
+    config=score_mod.ScoreConfig, slot="score",
+    code=("tasks.score", "tasks.models.geometric_quality", "tasks.overlays"),
+    doc="candidates -> a score and reason each, the chosen view, pictures of all four")
+
+
+def _run_reconstruct(inputs, cfg, backend, run_cfg):
+    feat = reconstruct_mod.reconstruct(inputs["twin.twins"], inputs["segment.masks"], inputs["score.scores"],
+                                       cfg, backend)
+    return with_log(backend, {"twin_feature": feat})
+
+
+RECONSTRUCT = Stage(
+    name="reconstruct", run=_run_reconstruct, outputs={"twin_feature": TwinFeature, "modellog": ModelLog},
+    inputs=("twin.twins", "segment.masks", "score.scores"), config=reconstruct_mod.ReconstructConfig,
+    slot="reconstruct", code=("tasks.reconstruct", "tasks.models.depth_lift"),
+    doc="chosen image + mask -> twin mesh with the feature labelled, feature points (twin frame)")
+
+
+def _run_register(inputs, cfg, backend, run_cfg):
+    pose = run_cfg.real_object.sensor_pose
+    if pose is not None:
+        cfg = cfg.model_copy(update={"sensor2cloud": tuple(tuple(r) for r in pose)})
+    reg = register_mod.register(inputs["reconstruct.twin_feature"], inputs["input.cloud"], cfg)
+    return {"registration": reg}
+
+
+REGISTER = Stage(
+    name="register", run=_run_register, outputs={"registration": register_mod.Registration},
+    inputs=("reconstruct.twin_feature", "input.cloud"), config=register_mod.RegisterConfig,
+    reads=("real_object.sensor_pose",),
+    code=("tasks.register", "tasks.register_align", "tasks.register_prep", "tasks.register_twin"),
+    doc="twin + real cloud -> twin2cloud transforms, fitness, RMSE, the labelled real cloud")
+
+
+def _run_frame(inputs, cfg, backend, run_cfg):
+    from tasks.frame_picture import frame_picture
+
+    reg, twin = inputs["register.registration"], inputs["reconstruct.twin_feature"]
+    frame = frame_mod.fit_frame(reg, inputs["interpret.taskspec"].feature_type, cfg, twin)
+    return {"frame": frame, "picture": frame_picture(reg, frame)}
+
+
+FRAME = Stage(
+    name="frame", run=_run_frame, outputs={"frame": FeatureFrame, "picture": Picture},
+    inputs=("register.registration", "reconstruct.twin_feature", "interpret.taskspec"),
+    config=frame_mod.FrameConfig, code=("tasks.frame", "tasks.frame_picture"),
+    doc="labelled real cloud + feature type -> the task frame, and a picture of it")
+
+
+def _run_dispatch(inputs, cfg, backend, run_cfg):
+    from hardware.arm_model import load_arm_model
+    from hardware.dispatch import DispatchConfig, DispatchError, dispatch
+    from flows.stages import StageFailed
+
+    arm = run_cfg.arm
+    model = load_arm_model(arm.model)
+    plan = motion_mod.plan_from_frame(inputs["frame.frame"], model, cfg)
+    link_cfg = DispatchConfig(**arm.model_dump(exclude={"model"}))
+    try:
+        log = dispatch(plan, model, link_cfg, cfg)
+    except DispatchError as e:
+        raise StageFailed(e, {"plan": plan, "log": e.log}) from None
+    return {"plan": plan, "log": log}
+
+
+def dispatch_stage(source: str) -> Stage:
+    from hardware.dispatch import DispatchLog
+    return Stage(
+        name="dispatch", run=_run_dispatch if source == "frame.frame" else _run_point_dispatch,
+        outputs={"plan": motion_mod.JointPlan, "log": DispatchLog}, inputs=(source,),
+        config=motion_mod.MotionConfig, reads=("arm",), cached=False, when="arm",
+        code=("tasks.motion", "tasks.kinematics", "hardware.dispatch"),
+        doc="frame or target -> checked joint plan -> the arm (dry run unless execute)")
+
+
+def _run_point_dispatch(inputs, cfg, backend, run_cfg):
+    raise NotImplementedError
+
+
 def _feature_ingest(cfg, store: ArtifactStore) -> dict[str, str]:
     """The real object's capture, read once per run and stored as a PointCloud artifact."""
     if cfg.real_object is None:
@@ -65,16 +193,31 @@ def _feature_summary(cfg, get: Callable[[str], Any]) -> dict:
         out["task"] = {"request": spec.request, "tool": spec.tool, "target": spec.target,
                        "action": spec.action, "feature_type": spec.feature_type, "feature": spec.feature,
                        "task_id": spec.task_id}
+    frame = get("frame.frame")
+    if frame is not None:
+        out["frame"] = frame.model_dump(mode="json")
+    out |= dispatch_summary(cfg, get)
     return out
+
+
+def dispatch_summary(cfg, get) -> dict:
+    log = get("dispatch.log")
+    if log is None:
+        return {}
+    return {"dispatch": {"executed": log.executed, "completed": log.completed, "link": log.link,
+                         "protocol": log.protocol, "errors": log.errors,
+                         "commands": [{"pose": c["pose"], "joint_rad": c["joint_rad"], "servo_deg": c["servo_deg"],
+                                       "time_ms": c["time_ms"]} for c in log.commands],
+                         "sent": [f.frame for f in log.sent]}}
 
 
 FEATURE = FlowDef(
     name="feature",
-    stages=(INTERPRET, TWIN),
+    stages=(INTERPRET, TWIN, DETECT, SEGMENT, SCORE, RECONSTRUCT, REGISTER, FRAME, dispatch_stage("frame.frame")),
     slots=backends.FEATURE_SLOTS,
     ingest=_feature_ingest,
     summarize=_feature_summary,
-    extra_fields={"real_object": (Optional[RealObject], None)},
+    extra_fields={"real_object": (Optional[RealObject], None), "arm": (Optional[arm_config_model()], None)},
     input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres)"},
 )
 
