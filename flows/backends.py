@@ -16,6 +16,7 @@ from tasks.models.contact_geometry import ContactGeometryDetector
 from tasks.models.depth_lift import DepthLift
 from tasks.models.geometric_quality import GeometricQualityScorer
 from tasks.models.grabcut import GrabCutSegmenter
+from tasks.models.colour_quadrant import ColourQuadrant
 
 FEATURE_SLOTS: dict[str, dict[str, type]] = {
     "interpret": {"knowledge": KnowledgeInterpreter},
@@ -26,7 +27,9 @@ FEATURE_SLOTS: dict[str, dict[str, type]] = {
     "reconstruct": {"depth-lift": DepthLift},
 }
 
-POINTING_SLOTS: dict[str, dict[str, type]] = {}
+POINTING_SLOTS: dict[str, dict[str, type]] = {
+    "quadrant": {"colour": ColourQuadrant},
+}
 
 
 def all_kinds() -> set[str]:

@@ -20,6 +20,7 @@ class BatchRun(BaseModel):
     config: Path
     set: list[str] = []
     label: Optional[str] = None
+    to: Optional[str] = None            # stop after this stage, like `twinframe run --to`
 
 
 class Sweep(BaseModel):
@@ -28,6 +29,7 @@ class Sweep(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     config: Path
     set: dict[str, list] = Field(min_length=1)
+    to: Optional[str] = None
 
 
 class BatchFile(BaseModel):
@@ -41,6 +43,7 @@ class Item:
     label: str
     config: Path
     overrides: list[str] = field(default_factory=list)
+    to: Optional[str] = None
 
 
 def expand(path: Path) -> list[Item]:
@@ -56,13 +59,13 @@ def expand(path: Path) -> list[Item]:
     for r in spec.runs:
         r = r if isinstance(r, BatchRun) else BatchRun(config=r)
         cfg = r.config if r.config.is_absolute() else base / r.config
-        items.append(Item(r.label or (cfg.stem + (" " + " ".join(r.set) if r.set else "")), cfg, list(r.set)))
+        items.append(Item(r.label or (cfg.stem + (" " + " ".join(r.set) if r.set else "")), cfg, list(r.set), r.to))
     if spec.sweep:
         cfg = spec.sweep.config if spec.sweep.config.is_absolute() else base / spec.sweep.config
         keys = list(spec.sweep.set)
         for combo in itertools.product(*(spec.sweep.set[k] for k in keys)):
             sets = [f"{k}={json.dumps(v) if not isinstance(v, str) else v}" for k, v in zip(keys, combo)]
-            items.append(Item(f"{cfg.stem} " + " ".join(sets), cfg, sets))
+            items.append(Item(f"{cfg.stem} " + " ".join(sets), cfg, sets, spec.sweep.to))
     if not items:
         raise ConfigError(f"{path}: the batch lists no runs; add `runs:` or `sweep:`")
     return items
@@ -83,7 +86,7 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
             print(f"[{i}/{len(items)}] {item.label}", file=out, flush=True)
         try:
             loaded = api.load(item.config, item.overrides)
-            res = api.execute(loaded, store=api.open_store(loaded.cfg, store_override))
+            res = api.execute(loaded, store=api.open_store(loaded.cfg, store_override), to_stage=item.to)
             row |= {"status": "failed" if res.error else "ok", "run_id": res.run.run_id,
                     "ran": sum(r.status == "ran" for r in res.run.reports),
                     "cached": sum(r.status == "cached" for r in res.run.reports),

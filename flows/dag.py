@@ -9,6 +9,8 @@ from typing import Any, Callable, Optional
 from flows import backends
 from flows.config import RealObject, arm_config_model, register_union_tags
 from flows.runner import FlowDef
+from flows.dag_pointing import POINTING
+from flows.stage_common import dispatch_stage, dispatch_summary, with_log
 from flows.stages import Stage
 from flows.store import ArtifactStore
 from tasks import detect as detect_mod
@@ -24,15 +26,6 @@ from tasks.artifacts import (Detections, FeatureFrame, Masks, ModelLog, Picture,
                              TaskSpec, TwinFeature, TwinSet)
 
 SHAPES = ("tasks.shapes", "tasks.shapes_prims", "tasks.shapes_tools", "tasks.shapes_targets")
-
-
-def with_log(backend, outputs: dict) -> dict:
-    """Add the model log: every request and reply the backend made for this stage (none offline)."""
-    exchanges = list(getattr(backend, "exchanges", []) or [])
-    if hasattr(backend, "exchanges"):
-        backend.exchanges.clear()
-    kind = getattr(getattr(backend, "settings", None), "kind", type(backend).__name__)
-    return {**outputs, "modellog": ModelLog(backend=kind, exchanges=exchanges)}
 
 
 def _run_interpret(inputs, cfg, backend, run_cfg):
@@ -147,34 +140,9 @@ FRAME = Stage(
     doc="labelled real cloud + feature type -> the task frame, and a picture of it")
 
 
-def _run_dispatch(inputs, cfg, backend, run_cfg):
-    from hardware.arm_model import load_arm_model
-    from hardware.dispatch import DispatchConfig, DispatchError, dispatch
-    from flows.stages import StageFailed
-
-    arm = run_cfg.arm
-    model = load_arm_model(arm.model)
-    plan = motion_mod.plan_from_frame(inputs["frame.frame"], model, cfg)
-    link_cfg = DispatchConfig(**arm.model_dump(exclude={"model"}))
-    try:
-        log = dispatch(plan, model, link_cfg, cfg)
-    except DispatchError as e:
-        raise StageFailed(e, {"plan": plan, "log": e.log}) from None
-    return {"plan": plan, "log": log}
-
-
-def dispatch_stage(source: str) -> Stage:
-    from hardware.dispatch import DispatchLog
-    return Stage(
-        name="dispatch", run=_run_dispatch if source == "frame.frame" else _run_point_dispatch,
-        outputs={"plan": motion_mod.JointPlan, "log": DispatchLog}, inputs=(source,),
-        config=motion_mod.MotionConfig, reads=("arm",), cached=False, when="arm",
-        code=("tasks.motion", "tasks.kinematics", "hardware.dispatch"),
-        doc="frame or target -> checked joint plan -> the arm (dry run unless execute)")
-
-
-def _run_point_dispatch(inputs, cfg, backend, run_cfg):
-    raise NotImplementedError
+def _run_frame_dispatch(inputs, cfg, backend, run_cfg):
+    from flows.stage_common import dispatch_plan
+    return dispatch_plan(run_cfg, cfg, lambda model: motion_mod.plan_from_frame(inputs["frame.frame"], model, cfg))
 
 
 def _feature_ingest(cfg, store: ArtifactStore) -> dict[str, str]:
@@ -200,20 +168,9 @@ def _feature_summary(cfg, get: Callable[[str], Any]) -> dict:
     return out
 
 
-def dispatch_summary(cfg, get) -> dict:
-    log = get("dispatch.log")
-    if log is None:
-        return {}
-    return {"dispatch": {"executed": log.executed, "completed": log.completed, "link": log.link,
-                         "protocol": log.protocol, "errors": log.errors,
-                         "commands": [{"pose": c["pose"], "joint_rad": c["joint_rad"], "servo_deg": c["servo_deg"],
-                                       "time_ms": c["time_ms"]} for c in log.commands],
-                         "sent": [f.frame for f in log.sent]}}
-
-
 FEATURE = FlowDef(
     name="feature",
-    stages=(INTERPRET, TWIN, DETECT, SEGMENT, SCORE, RECONSTRUCT, REGISTER, FRAME, dispatch_stage("frame.frame")),
+    stages=(INTERPRET, TWIN, DETECT, SEGMENT, SCORE, RECONSTRUCT, REGISTER, FRAME, dispatch_stage("frame.frame", _run_frame_dispatch)),
     slots=backends.FEATURE_SLOTS,
     ingest=_feature_ingest,
     summarize=_feature_summary,
@@ -221,5 +178,5 @@ FEATURE = FlowDef(
     input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres)"},
 )
 
-FLOWS = {"feature": FEATURE}
+FLOWS = {"feature": FEATURE, "pointing": POINTING}
 register_union_tags(backends.all_kinds())

@@ -101,7 +101,8 @@ def test_batch_runs_all_and_reports_the_failure(cli, tmp_path):
     write(tmp_path, CONFIG, "good.yaml")
     write(tmp_path, "flow: feature\ntask: make me a sandwich\n", "bad.yaml")
     batch = tmp_path / "batch.yaml"
-    batch.write_text("runs:\n  - bad.yaml\n  - good.yaml\nsweep:\n  config: good.yaml\n"
+    batch.write_text("runs:\n  - {config: bad.yaml, to: twin}\n  - {config: good.yaml, to: twin}\n"
+                     "sweep:\n  config: good.yaml\n  to: twin\n"
                      "  set:\n    task: ['hammer the nail', 'set the cup down on the desk']\n")
     r = cli("batch", batch, "--json")
     out = json.loads(r.stdout)
