@@ -154,7 +154,7 @@ class HttpClient:
             entry["error"] = "reply is not JSON"
             return None
         entry["reply"] = redact(parsed, key)
-        return parsed
+        return scrub_deep(parsed, key)        # a service echoing the key cannot pass it on to errors or artifacts
 
     def _record(self, entry: dict, t0: float) -> None:
         entry["seconds"] = round(time.perf_counter() - t0, 3)
@@ -214,8 +214,21 @@ def redact(obj: Any, key: Optional[str]) -> Any:
     return obj
 
 
+def scrub_deep(obj: Any, key: Optional[str]) -> Any:
+    """A JSON value with the key's value removed from every string (images kept)."""
+    if not key:
+        return obj
+    if isinstance(obj, dict):
+        return {k: scrub_deep(v, key) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [scrub_deep(v, key) for v in obj]
+    return scrub(obj, key) if isinstance(obj, str) and not _looks_like_image(obj) else obj
+
+
 def scrub(text: str, key: Optional[str]) -> str:
-    return text.replace(key, _REDACTED) if key and isinstance(text, str) else text
+    """The text with the key's value replaced (keys shorter than 6 characters are not real secrets and would
+    mangle ordinary words)."""
+    return text.replace(key, _REDACTED) if key and len(key) >= 6 and isinstance(text, str) else text
 
 
 def truncate(text: str, n: int) -> str:
@@ -313,5 +326,5 @@ def _retry_after(value: Optional[str]) -> Optional[float]:
         return None            # an HTTP date: fall back to the exponential backoff
 
 
-__all__ = ["RemoteSettings", "ReplyError", "HttpClient", "ask_until_valid", "png_base64", "redact", "scrub",
+__all__ = ["RemoteSettings", "ReplyError", "HttpClient", "ask_until_valid", "png_base64", "redact", "scrub", "scrub_deep",
            "truncate", "require_modules", "check_remote", "tcp_reachable", "RETRY_STATUS"]

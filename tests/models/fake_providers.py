@@ -267,5 +267,82 @@ def _decode(b64: str) -> Optional[np.ndarray]:
     return None if arr is None else cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
 
 
+
+
+# ---------------------------------------------------------------------- every model slot of the feature flow
+
+HEAD_RGB, HANDLE_RGB = (70, 75, 90), (150, 100, 50)
+OBJECT_BOX = (160, 192, 352, 320)        # x0, y0, x1, y1 of the tool in the fake twin images (512 px)
+HEAD_X1 = 240                            # the head (the feature side) is x0..HEAD_X1
+
+
+def fake_twin_image(view: int, size: int = 512) -> np.ndarray:
+    """A white image with a two-colour block: a steel head (the feature side) and a brown handle."""
+    x0, y0, x1, y1 = OBJECT_BOX
+    dy = 4 * view                                        # the four views differ a little
+    rgb = np.full((size, size, 3), 255, np.uint8)
+    rgb[y0 + dy:y1 + dy, x0:HEAD_X1] = HEAD_RGB
+    rgb[y0 + dy:y1 + dy, HEAD_X1:x1] = HANDLE_RGB
+    return rgb
+
+
+def box_mesh_glb(half_x: float = 0.378) -> bytes:
+    """A dense box whose projection through SF3D's default input camera fills the fake tool's frame."""
+    import trimesh
+    (x0, y0, x1, y1) = OBJECT_BOX
+    b = trimesh.creation.box([2 * half_x, 2 * half_x * (y1 - y0) / (x1 - x0), 2 * half_x])
+    v, f = trimesh.remesh.subdivide_to_size(b.vertices, b.faces, max_edge=0.03)
+    return trimesh.Trimesh(v, f).export(file_type="glb")
+
+
+def feature_responders():
+    """Responders for the anthropic (interpret, score), openai (images), openai-compatible (detect) and sf3d
+    fakes, answering like well-behaved models would for the hammer task on the fake twin images."""
+    from tasks.models.prompts import INTERPRET_SYSTEM, PAPER_EXAMPLE_ANSWER
+
+    def claude(req: Request) -> Behaviour:
+        text = user_text(req)
+        if INTERPRET_SYSTEM in text:
+            return anthropic_message(json.dumps(PAPER_EXAMPLE_ANSWER))
+        if "second agent" in text:
+            views = [int(v) for v in text.split("Candidates: ", 1)[1].split(".", 1)[0].split(", ")]
+            return anthropic_message(json.dumps({"candidates": [
+                {"view": v, "score": 9 - v, "reason": f"candidate {v} covers the face"} for v in views]}))
+        return anthropic_message("upper_right")
+
+    made = []
+
+    def images(req: Request) -> Behaviour:
+        n = req.json.get("n", 1)
+        made.extend(range(len(made), len(made) + n))
+        return openai_images([fake_twin_image(i % 4) for i in made[-n:]])
+
+    def cogvlm(req: Request) -> Behaviour:
+        img = req.images[0]
+        ys, xs = np.nonzero(np.all(np.abs(img.astype(int) - HEAD_RGB) < 12, axis=2))
+        h, w = img.shape[:2]
+        box = [xs.min() / w, ys.min() / h, (xs.max() + 1) / w, (ys.max() + 1) / h]
+        return openai_chat("[[" + ",".join(f"{round(v * 1000):03d}" for v in box) + "]]", "cogvlm2")
+
+    glb = box_mesh_glb()
+    return {"anthropic": claude, "images": images, "cogvlm": cogvlm,
+            "sf3d": lambda req: Reply(200, glb, {"content-type": "model/gltf-binary"})}
+
+
+def backends_yaml(urls: dict[str, str], slots: list[str]) -> str:
+    """The YAML lines that switch `slots` to the fake servers at `urls` (short timeouts and backoff)."""
+    fast = "    timeout_s: 20\n    max_retries: 1\n    backoff_s: 0.01\n"
+    table = {
+        "interpret": f"  interpret:\n    kind: anthropic\n    base_url: {urls['anthropic']}\n{fast}",
+        "twin": f"  twin:\n    kind: openai\n    base_url: {urls['images']}/v1\n{fast}",
+        "detect": f"  detect:\n    kind: openai-compatible\n    base_url: {urls['cogvlm']}/v1\n    model: cogvlm2\n{fast}",
+        "score": f"  score:\n    kind: anthropic\n    base_url: {urls['anthropic']}\n{fast}",
+        "reconstruct": f"  reconstruct:\n    kind: sf3d\n    endpoint: {urls['sf3d']}/generate\n    max_retries: 1\n"
+                       "    backoff_s: 0.01\n",
+    }
+    return "backends:\n" + "".join(table[s] for s in slots if s in table)
+
+
 __all__ = ["FakeProvider", "Reply", "Slow", "Drop", "Request", "anthropic_message", "anthropic_error",
-           "openai_chat", "openai_error", "openai_images", "rate_limited", "refused_url", "user_text"]
+           "openai_chat", "openai_error", "openai_images", "rate_limited", "refused_url", "user_text",
+           "fake_twin_image", "box_mesh_glb", "feature_responders", "backends_yaml"]

@@ -14,7 +14,6 @@ from flows.errors import ConfigError, PipelineError
 from tasks.artifacts import CandidateScore, Detections, Masks, Scores, TwinSet, ViewBox
 from tasks.models.sf3d_backend import Sf3dReconstructor, framed_rgba, project
 from tasks.models.sam2_backend import Sam2Segmenter
-from tests.models.conftest import FAST
 from tests.models.fake_providers import FakeProvider, Reply, refused_url
 
 
