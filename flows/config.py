@@ -67,7 +67,15 @@ def backend_field(classes: dict[str, type]) -> tuple[Any, Any]:
     settings = [c.Settings for c in classes.values()]
     union = settings[0] if len(settings) == 1 else Annotated[Union[tuple(settings)], Field(discriminator="kind")]
     default_cls = settings[0]
-    typ = Annotated[union, BeforeValidator(lambda v: {"kind": v} if isinstance(v, str) else v)]
+    default_kind = next(iter(classes))
+
+    def _normalise(v):
+        if isinstance(v, str):
+            return {"kind": v}
+        if isinstance(v, dict) and "kind" not in v:      # settings of the default backend, kind left out
+            return {"kind": default_kind, **v}
+        return v
+    typ = Annotated[union, BeforeValidator(_normalise)]
     return (typ, Field(default_factory=default_cls))
 
 
