@@ -83,3 +83,33 @@ def test_feature_flow_on_fake_servers_via_the_cli(cli, fakes, tmp_path):
     stored = [p.read_bytes() for p in cli.store.rglob("*") if p.is_file()]
     assert any(b'"exchanges"' in b and b"/v1/images/generations" in b for b in stored)   # the requests were kept
     assert_no_key_anywhere([first], cli.store)                    # the fakes demanded the sentinel key
+
+
+def test_pointing_flow_with_gpt4o_on_a_fake_server(cli, key_env, tmp_path):
+    import cv2
+
+    from tests.models.fake_providers import openai_chat, user_text
+    from tests.models.test_no_key_leaks import assert_no_key_anywhere
+
+    wheel = np.zeros((120, 160, 3), np.uint8)
+    wheel[:60, :80], wheel[:60, 80:], wheel[60:, :80], wheel[60:, 80:] = (128, 0, 128), (255, 140, 0), \
+        (0, 160, 150), (250, 220, 0)
+    cv2.imwrite(str(tmp_path / "wheel.png"), cv2.cvtColor(wheel, cv2.COLOR_RGB2BGR))
+
+    def gpt4o(req):
+        return openai_chat("upper_right" if 'request: "point to the orange' in user_text(req) else "somewhere teal-ish")
+
+    with FakeProvider("openai", gpt4o, key=key_env) as fake:
+        cfg = tmp_path / "point.yaml"
+        cfg.write_text("flow: pointing\ntask: point to the orange colour\ncapture:\n  image: wheel.png\n"
+                       f"backends:\n  quadrant:\n    kind: openai\n    base_url: {fake.base_url}/v1\n    max_reasks: 1\n")
+        r = cli("run", cfg, "--json")
+        lost = cli("run", cfg, "--json", "--set", "task=point to the teal colour")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["quadrant"] == "upper_right" and len(out["target_base"]) == 3
+    assert fake.requests[0].images[0].shape == (120, 160, 3)
+    assert "upper_left, upper_right, lower_left, lower_right" in user_text(fake.requests[0])
+    assert json.loads(lost.stdout)["quadrant"] == "not_recognized"          # outside the closed set, twice
+    assert len(fake.requests) == 3
+    assert_no_key_anywhere([r, lost], cli.store)
