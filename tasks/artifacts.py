@@ -218,6 +218,7 @@ class Scores(JsonArtifact):
     candidates: list[CandidateScore]
     chosen: int                    # view index of the best candidate
     backend: str = ""
+    feature_type: Optional[FeatureType] = None   # what the candidates were judged as (reconstruct passes it on)
 
 
 # ---------------------------------------------------------------- reconstruct / register / frame

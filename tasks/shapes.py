@@ -63,7 +63,8 @@ class PartedMesh:
         for pid, pname in self.part_names.items():
             if pname == name:
                 return pid
-        raise ConfigError(f"shapes: {self.category} has no part {name!r}; its parts are {sorted(self.part_names.values())}.")
+        raise ConfigError(f"shapes: {self.category} has no part {name!r}; "
+                          f"its parts are {sorted(self.part_names.values())}.")
 
     def transformed(self, T: np.ndarray) -> "PartedMesh":
         """The same object moved by the rigid (4, 4) transform T (object -> new frame), feature frames included."""
@@ -84,7 +85,8 @@ def sample_params(category: str, rng: np.random.Generator, scale_range=(1.0, 1.0
     """A variant: each parameter times (1 + variation * spread * U(-1, 1)), overall scale from U(scale_range)."""
     base = _known(category)
     if variation < 0 or variation >= 0.6:
-        raise ConfigError(f"shapes: variation must be in [0, 0.6), got {variation}; 0.15 gives clearly different variants.")
+        raise ConfigError(f"shapes: variation must be in [0, 0.6), got {variation}; "
+                          "0.15 gives clearly different variants.")
     lo, hi = float(scale_range[0]), float(scale_range[1])
     if not 0 < lo <= hi:
         raise ConfigError(f"shapes: scale_range must be 0 < low <= high, got {scale_range!r}.")

@@ -38,7 +38,8 @@ def table(p: dict[str, float], parts: Parts) -> None:
     parts.add("tabletop", box((tl, tw, tt), (0, 0, -tt / 2)))
     for sx in (-1, 1):
         for sy in (-1, 1):
-            parts.add("legs", box((lw, lw, lh), (sx * (tl / 2 - 1.5 * lw), sy * (tw / 2 - 1.5 * lw), -tt - lh / 2 + 0.001)))
+            centre = (sx * (tl / 2 - 1.5 * lw), sy * (tw / 2 - 1.5 * lw), -tt - lh / 2 + 0.001)
+            parts.add("legs", box((lw, lw, lh), centre))
     parts.feature("top", "plane", "tabletop", frame((0, 0, 0), (0, 0, 1), (1, 0, 0)), min(tl, tw))
 
 
@@ -48,7 +49,8 @@ def bottle(p: dict[str, float], parts: Parts) -> None:
     parts.add("bottle_body", lathe([(0, 0), (0.94 * R, 0), (R, 0.006), (R, bh), (0.8 * R, bh + 0.4 * sh),
                                     (nr, bh + sh), (0, bh + sh)], 32))
     top = bh + sh + nl
-    parts.add("bottle_neck", lathe([(0, bh + sh - 0.004), (nr, bh + sh - 0.004), (nr, top - 0.006), (1.15 * nr, top - 0.005),
+    parts.add("bottle_neck", lathe([(0, bh + sh - 0.004), (nr, bh + sh - 0.004), (nr, top - 0.006),
+                                    (1.15 * nr, top - 0.005),
                                     (1.15 * nr, top - 0.001), (0.8 * nr, top), (0, top)], 24))
     parts.feature("spout", "vertex", "bottle_neck", frame((0, 0, top), (0, 0, 1), (1, 0, 0)), 0.0)
 
@@ -95,7 +97,8 @@ def bread(p: dict[str, float], parts: Parts) -> None:
 def pancake(p: dict[str, float], parts: Parts) -> None:
     """Pancake lying at z = 0, rounded rim."""
     R, t = p["radius"], p["thickness"]
-    parts.add("pancake", lathe([(0, 0), (R - 0.6 * t, 0), (R - 0.1 * t, 0.25 * t), (R, 0.55 * t), (R - 0.25 * t, 0.9 * t),
+    parts.add("pancake", lathe([(0, 0), (R - 0.6 * t, 0), (R - 0.1 * t, 0.25 * t), (R, 0.55 * t),
+                                (R - 0.25 * t, 0.9 * t),
                                 (R - 0.8 * t, t), (0, t)], 40))
     parts.feature("bottom", "plane", "pancake", frame((0, 0, 0), (0, 0, -1), (1, 0, 0)), 2 * R)
     parts.feature("top", "plane", "pancake", frame((0, 0, t), (0, 0, 1), (1, 0, 0)), 2 * R)

@@ -90,7 +90,8 @@ def screwdriver(p: dict[str, float], parts: Parts) -> None:
     ring = ellipse((0, 0, z0 - 0.001), (p["shaft_radius"], 0, 0), (0, p["shaft_radius"], 0), 12)
     w, th = p["tip_width"] / 2, p["tip_thickness"] / 2
     blade = [(sx * w, sy * th, z1) for sx in (-1, 1) for sy in (-1, 1)]
-    mid = [(sx * 0.95 * w, sy * 0.55 * p["shaft_radius"], z1 - 0.35 * p["tip_length"]) for sx in (-1, 1) for sy in (-1, 1)]
+    mid = [(sx * 0.95 * w, sy * 0.55 * p["shaft_radius"], z1 - 0.35 * p["tip_length"])
+           for sx in (-1, 1) for sy in (-1, 1)]
     parts.add("tip", hull(np.concatenate([ring, blade, mid])))
     parts.feature("tip", "vertex", "tip", frame((0, 0, z1), (0, 0, 1), (1, 0, 0)), 0.0)
 
@@ -101,8 +102,8 @@ def knife(p: dict[str, float], parts: Parts) -> None:
     xs = p["spine_frac"] * bl
     xe = bl - eh * (bl - xs) / bh
     thin = 0.00015
-    parts.add("edge", hull([(x, s * hw, z) for (x, z, hw) in ((0, 0, thin), (bl, 0, thin), (xe, eh, t / 2), (0, eh, t / 2))
-                            for s in (-1, 1)]))
+    corners = ((0, 0, thin), (bl, 0, thin), (xe, eh, t / 2), (0, eh, t / 2))     # (x, z, half thickness)
+    parts.add("edge", hull([(x, s * hw, z) for (x, z, hw) in corners for s in (-1, 1)]))
     parts.add("blade", hull([(x, s * t / 2, z) for (x, z) in ((0, eh), (xe, eh), (xs, bh), (0, bh)) for s in (-1, 1)]))
     hl, hh, ht = p["handle_length"], p["handle_height"], p["handle_thickness"]
     zc = bh - 0.45 * hh
@@ -160,7 +161,8 @@ def power_drill(p: dict[str, float], parts: Parts) -> None:
     parts.add("grip", grip, trigger)
     foot = grip_T @ np.array([0, 0, -(gl + 0.5 * R), 1.0])
     bh = p["battery_height"]
-    parts.add("battery", box((p["battery_length"], p["battery_width"], bh), (foot[0] + 0.01, 0, foot[2] - bh / 2 + 0.004)))
+    parts.add("battery", box((p["battery_length"], p["battery_width"], bh),
+                             (foot[0] + 0.01, 0, foot[2] - bh / 2 + 0.004)))
     parts.feature("chuck_tip", "vertex", "chuck", frame((bl + cl, 0, 0), (1, 0, 0), (0, 0, 1)), 0.0)
 
 

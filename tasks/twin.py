@@ -28,8 +28,9 @@ class TwinConfig(BaseModel):
     azimuth_jitter_deg: float = Field(10.0, ge=0.0, le=45.0)
     elevation_jitter_deg: float = Field(6.0, ge=0.0, le=30.0)
     camera_distance_jitter: float = Field(0.08, ge=0.0, lt=0.5)   # relative, uniform
-    light_direction_camera: tuple[float, float, float] = (-0.35, -0.6, -1.0)   # towards the light, camera axes
-    ambient: float = Field(0.35, ge=0.0, le=1.0)
+    light_direction_camera: tuple[float, float, float] = (-0.25, -0.35, -1.0)  # towards the key light, camera axes
+    fill_light: float = Field(0.35, ge=0.0, le=1.0)       # a second light mirrored across the optical axis
+    ambient: float = Field(0.3, ge=0.0, le=1.0)
     contact_gap_m: float = Field(0.0005, ge=0.0, le=0.05)  # gap left between the tool's feature and the target
 
     @field_validator("n_views")

@@ -1,4 +1,4 @@
-"""Task relations of the procedural twin: where the target stands, where the tool's feature meets it, where cameras look.
+"""Task relations of the procedural twin: where the target stands, where the tool's feature meets it, camera hints.
 
 Each relation places the target in the scene (Z up) and the tool's feature frame against the target's anchor
 (the hammer's striking face on the nail head, the mug's bottom on the table top, ...). The tool pose follows as
@@ -98,7 +98,7 @@ def _spatula_pancake(tool, target, gap):
 def _salt_plate(tool, target, gap):
     t2s = np.eye(4)
     a = _anchor(target, "top", t2s)
-    tilt = np.radians(30)                                           # top tipped towards the -Y cameras
+    tilt = np.radians(45)                                           # top tipped towards the -Y cameras
     n = np.array([0.0, -np.sin(tilt), -np.cos(tilt)])
     return t2s, frame(a[:3, 3] + np.array([0, 0, 0.075 + gap]), n, (1, 0, 0))
 

@@ -1,4 +1,5 @@
 """The procedural twin: task relations, four rendered views with consistent sidecars, determinism."""
+import cv2
 import numpy as np
 import open3d as o3d
 import pytest
@@ -47,7 +48,8 @@ def test_views_carry_consistent_depth_parts_and_cameras(key):
         assert v.depth.dtype == np.float32 and v.part_id.dtype == np.int16
         hit = v.part_id >= 0
         assert np.array_equal(hit, v.depth > 0)
-        assert np.all(v.rgb[~hit] == 255), "plain white background"
+        near = cv2.dilate(hit.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        assert np.all(v.rgb[~near] == 255), "plain white background (antialiased borders aside)"
         assert np.all(v.rgb[hit].max(axis=1) < 255)
         feat = v.part_id == sc.feature_part
         seen += feat.sum() >= 20

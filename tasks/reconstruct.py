@@ -1,0 +1,31 @@
+"""reconstruct: the chosen twin image's mask -> the twin tool mesh with its feature labelled, in the twin's frame."""
+from __future__ import annotations
+
+from typing import Optional
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from flows.errors import PipelineError
+from tasks.artifacts import Masks, Scores, TwinFeature, TwinSet
+from tasks.models.base import ReconstructBackend
+
+
+class ReconstructConfig(BaseModel):
+    """What the stage demands of any reconstructor: at least `min_feature_points` labelled feature points."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    min_feature_points: int = Field(20, ge=1)
+
+
+def reconstruct(twins: TwinSet, masks: Masks, scores: Scores, cfg: ReconstructConfig,
+                backend: Optional[ReconstructBackend] = None) -> TwinFeature:
+    """Twin mesh (part 1 = feature) and feature points; backend None = the offline depth-lift."""
+    if backend is None:
+        from tasks.models.depth_lift import DepthLift
+        backend = DepthLift(DepthLift.Settings())
+    out = backend.reconstruct(twins, masks, scores)
+    n = len(out.feature_points)
+    if n < cfg.min_feature_points:
+        raise PipelineError(f"reconstruct: {n} feature points from view {out.view} < min_feature_points "
+                            f"{cfg.min_feature_points}; the chosen mask is too small; inspect the masks.")
+    return out

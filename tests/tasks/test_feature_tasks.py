@@ -1,0 +1,62 @@
+"""Every knowledge-base task through twin -> detect -> segment -> score -> reconstruct with the offline backends.
+
+The chosen mask must cover the twin's labelled feature part (the part-id map is the ground truth) with IoU >= 0.7
+and at least 95% of the lifted points must lie on that part.
+"""
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pytest
+import yaml
+
+from tasks.artifacts import TaskSpec
+from tasks.detect import DetectConfig, detect
+from tasks.models.depth_lift import tool_mesh
+from tasks.models.procedural import raycasting_scene
+from tasks.reconstruct import ReconstructConfig, reconstruct
+from tasks.score import ScoreConfig, score
+from tasks.segment import SegmentConfig, segment
+from tasks.twin import TwinConfig, make_twins
+from tests.tasks.feature_fixtures import iou
+
+KNOWLEDGE = Path(__file__).resolve().parents[2] / "configs" / "knowledge"
+
+
+def _kb_tasks():
+    if not KNOWLEDGE.is_dir():
+        return []
+    tasks = []
+    for f in sorted(KNOWLEDGE.glob("*.yaml")):
+        tasks += (yaml.safe_load(f.read_text()) or {}).get("tasks", [])
+    return tasks
+
+
+@pytest.mark.parametrize("task", _kb_tasks(), ids=lambda t: t["id"])
+def test_knowledge_base_task_finds_its_feature_on_the_twin(task):
+    spec = TaskSpec(request=task["examples"][0], task_id=task["id"], tool=task["tool"], target=task["target"],
+                    action=task["action"], feature=task["feature"], feature_key=task["feature_key"],
+                    feature_type=task["feature_type"], image_prompt=task["image_prompt"],
+                    detection_query=task["detection_query"])
+    twins = make_twins(spec, TwinConfig(seed=1, image_size_px=384))
+    dets = detect(twins, spec, DetectConfig())
+    masks = segment(twins, dets, SegmentConfig())
+    scores = score(twins, masks, spec, ScoreConfig())
+    feat = reconstruct(twins, masks, scores, ReconstructConfig())
+    fp = twins.scene.feature_part
+    chosen = twins.views[scores.chosen]
+    assert iou(masks.masks[scores.chosen], chosen.part_id == fp) >= 0.7
+    T = np.asarray(twins.scene.tool2scene)
+    pts = feat.feature_points @ T[:3, :3].T + T[:3, 3]
+    v, f = tool_mesh(twins)
+    mesh = twins.scene_mesh
+    on_tool = np.isin(mesh.part, twins.scene.tool_parts)
+    face_part = mesh.part[mesh.faces[np.all(on_tool[mesh.faces], axis=1)][:, 0]]
+    prim = raycasting_scene(v, f).compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))["primitive_ids"]
+    assert np.mean(face_part[prim.numpy().astype(np.int64)] == fp) >= 0.95
+
+
+def test_the_knowledge_base_is_present():
+    if not KNOWLEDGE.is_dir():
+        pytest.skip("no configs/knowledge in this checkout")
+    assert len(_kb_tasks()) >= 9
