@@ -14,7 +14,7 @@ import open3d as o3d
 from pydantic import BaseModel, ConfigDict, Field
 
 from flows.errors import ConfigError, PipelineError
-from tasks.artifacts import FeatureFrame, PointCloud
+from tasks.artifacts import FeatureFrame, PointCloud, TwinFeature
 
 
 class CaptureConfig(BaseModel):
@@ -114,7 +114,7 @@ def look_at_object2camera(mesh: Any, feature2object: np.ndarray | None, rng: np.
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(vertices.astype(np.float32)), o3d.core.Tensor(faces.astype(np.uint32)))
     if feature2object is not None and feature_points is None:
-        feature_points = feature_samples(feature2object, 0.01)
+        feature_points = feature_samples(feature2object, 0.03)
     best = None
     for _ in range(attempts):
         d = _random_direction(rng, None if feature2object is None else np.asarray(feature2object)[:3, 2],
@@ -144,12 +144,19 @@ def visible_fraction(scene: o3d.t.geometry.RaycastingScene, object2camera: np.nd
     return float(np.mean(t >= dist - tolerance_m))
 
 
-def feature_samples(feature2object: np.ndarray, radius_m: float, n_ring: int = 8) -> np.ndarray:
-    """(1 + n_ring, 3) probe points: the feature origin and a ring in its xy plane, nudged 1 mm outward."""
+def feature_samples(feature2object: np.ndarray, extent_m: float, feature_type: str = "plane", n: int = 8) -> np.ndarray:
+    """(1 + n, 3) probe points on a feature (object frame), nudged 1 mm outward along its z: a plane's
+    origin and a ring of radius 0.3 * extent, an edge's points along x within 0.4 * extent of its
+    middle, a vertex's point and a 1 mm ring around it."""
     T = np.asarray(feature2object, np.float64)
-    a = np.linspace(0.0, 2 * np.pi, n_ring, endpoint=False)
-    local = np.stack([radius_m * np.cos(a), radius_m * np.sin(a), np.zeros(n_ring)], axis=1)
-    local = np.concatenate([np.zeros((1, 3)), local]) + np.array([0.0, 0.0, 0.001])
+    if feature_type == "edge":
+        local = np.stack([np.linspace(-0.4, 0.4, n + 1) * extent_m, np.zeros(n + 1), np.zeros(n + 1)], axis=1)
+    else:
+        radius = 0.3 * extent_m if feature_type == "plane" else 0.001
+        a = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+        ring = np.stack([radius * np.cos(a), radius * np.sin(a), np.zeros(n)], axis=1)
+        local = np.concatenate([np.zeros((1, 3)), ring])
+    local = local + np.array([0.0, 0.0, 0.001])
     return local @ T[:3, :3].T + T[:3, 3]
 
 
@@ -166,9 +173,32 @@ def make_demo_capture(category: str, feature_key: str, seed: int, cfg: CaptureCo
         raise ConfigError(f"capture: {category} has no feature {feature_key!r}; expected one of {', '.join(obj.features)}")
     gt = obj.features[feature_key]
     object2camera = look_at_object2camera(obj, gt.feature2object, rng, cfg,
-                                          feature_points=feature_samples(gt.feature2object, 0.3 * gt.extent_m))
+                                          feature_points=feature_samples(gt.feature2object, gt.extent_m, gt.feature_type))
     cloud = simulate_capture(obj, object2camera, cfg.model_copy(update={"seed": int(rng.integers(2**31))}))
     return cloud, frame_from_matrix(object2camera @ gt.feature2object, gt.feature_type, gt.extent_m)
+
+
+def twin_feature_from_shape(obj: Any, feature_key: str, resolution_px: int = 160) -> TwinFeature:
+    """A TwinFeature made from a shapes.PartedMesh as the reconstruct stage would give it: the tool mesh with
+    part = 1 on the feature part's vertices, and as feature points the part's surface seen by a camera
+    looking at the feature along its z axis (the labelled patch of a twin image lifted to 3D)."""
+    if feature_key not in obj.features:
+        raise ConfigError(f"capture: {obj.category} has no feature {feature_key!r}; expected one of {', '.join(obj.features)}")
+    gt = obj.features[feature_key]
+    from tasks.artifacts import Mesh
+
+    labels = (np.asarray(obj.part) == gt.part).astype(np.int64)
+    T = np.asarray(gt.feature2object, np.float64)
+    size = float(np.linalg.norm(np.ptp(np.asarray(obj.vertices), axis=0)))
+    eye = T[:3, 3] + T[:3, 2] * (2.0 * size + 0.2)
+    object2camera = look_at(eye, T[:3, 3], T[:3, 0])
+    cfg = CaptureConfig(resolution_px=(resolution_px, resolution_px), fov_deg=2 * math.degrees(math.atan(0.6 * size / (2.0 * size + 0.2))),
+                        noise_m=0.0, dropout=0.0, outlier_fraction=0.0, grazing_limit_deg=85.0)
+    cloud, part = simulate_capture_parts(obj, object2camera, cfg)
+    camera2object = np.linalg.inv(object2camera)
+    pts = cloud.points[part == gt.part] @ camera2object[:3, :3].T + camera2object[:3, 3]
+    mesh = Mesh(np.asarray(obj.vertices, np.float64), np.asarray(obj.faces, np.int64), labels)
+    return TwinFeature(mesh, pts, gt.feature_type, view=-1, backend="shapes")
 
 
 def frame_from_matrix(feature2cloud: np.ndarray, feature_type: str, extent_m: float = 0.0,

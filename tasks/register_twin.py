@@ -1,4 +1,4 @@
-"""The twin side of registration: a labelled surface sample of the twin mesh and the twin's own feature frame."""
+"""The twin side of registration: an exposed, labelled surface sample of the twin mesh and the twin's feature frame."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -13,8 +13,8 @@ from tasks.artifacts import TwinFeature
 
 @dataclass(frozen=True)
 class TwinSample:
-    """Area-uniform surface sample of the twin (twin frame): points (N, 3), normals (N, 3) outward,
-    label (N,) int (1 = feature), a KD-tree over the points and a ray-casting scene of the mesh."""
+    """Area-uniform sample of the twin's outer surface (twin frame): points (N, 3), outward normals (N, 3),
+    label (N,) int32 (1 = feature), a KD-tree over the points and a ray-casting scene of the mesh."""
 
     points: np.ndarray
     normals: np.ndarray
@@ -23,10 +23,146 @@ class TwinSample:
     scene: o3d.t.geometry.RaycastingScene
     centroid: np.ndarray
     size_m: float                   # bounding-box diagonal
+    patch_points: np.ndarray        # (K, 3) the feature patch: the twin's feature points, else its labelled samples
+    patch_normals: np.ndarray       # (K, 3) their outward normals
 
 
-def sample_twin(twin: TwinFeature, spacing_m: float, seed: int = 0, max_points: int = 40000) -> TwinSample:
-    """Sample the twin's surface about every `spacing_m` (its hull point cloud), with labels and normals."""
+def sample_twin(twin: TwinFeature, spacing_m: float, seed: int = 0, max_points: int = 8000) -> TwinSample:
+    """The twin's hull point cloud: its surface sampled about every `spacing_m`, keeping only points seen
+    from outside (faces buried inside overlapping parts are dropped), with labels and outward normals."""
+    v, f, area, face_n, face_label = _faces(twin)
+    scene = _scene(v, f)
+    n = int(np.clip(area.sum() / spacing_m ** 2, 500, max_points))
+    pts, pick = _sample_faces(v, f, area, np.arange(len(f)), n, seed)
+    normals = face_n[pick]
+    keep = exposed(scene, pts, normals, float(np.linalg.norm(v.max(0) - v.min(0))))
+    if keep.sum() < 100:
+        keep[:] = True
+    pts, normals, label = pts[keep], normals[keep], face_label[pick][keep].astype(np.int32)
+    fp = np.asarray(twin.feature_points, np.float64).reshape(-1, 3)
+    if len(fp) >= 10:
+        if len(fp) > 400:
+            fp = fp[np.random.default_rng(seed).choice(len(fp), 400, replace=False)]
+        closest = scene.compute_closest_points(o3d.core.Tensor(fp.astype(np.float32)))
+        patch, patch_n = fp, face_n[closest["primitive_ids"].numpy().astype(np.int64)]
+    else:
+        patch, patch_n = pts[label == 1], normals[label == 1]
+    return TwinSample(pts, normals, label, cKDTree(pts), scene, pts.mean(0), float(np.linalg.norm(v.max(0) - v.min(0))),
+                      patch, patch_n)
+
+
+def twin_feature_frame(twin: TwinFeature) -> tuple[np.ndarray, float]:
+    """The twin's feature frame (4, 4) feature2twin and the feature's size in metres, from its labels.
+
+    The outward direction o is the mean outward normal of the labelled surface seen from outside;
+    when that is weak (a thin plate labelled on both sides) the mean normal at the twin's feature
+    points (the patch lifted from the chosen image) decides. plane: z = normal of the plane fitted
+    to the labelled surface facing o, origin at the patch centre (a rim ring gives the ring's centre,
+    in the air). edge: x along the labelled strip pointing away from the object's centre (heel to
+    tip), z = o made orthogonal to x, origin at the outermost point halfway along. vertex: z = o,
+    origin at the front-most labelled point.
+    """
+    v, f, area, face_n, face_label = _faces(twin)
+    scene = _scene(v, f)
+    size = float(np.linalg.norm(v.max(0) - v.min(0)))
+    all_pts, all_pick = _sample_faces(v, f, area, np.arange(len(f)), 1500, 1)
+    obj_centre = all_pts[exposed(scene, all_pts, face_n[all_pick], size)].mean(0)
+    fp = np.asarray(twin.feature_points, np.float64).reshape(-1, 3)
+    fp_n = None
+    if len(fp) >= 10:
+        closest = scene.compute_closest_points(o3d.core.Tensor(fp.astype(np.float32)))
+        fp_n = face_n[closest["primitive_ids"].numpy().astype(np.int64)]
+    idx = np.flatnonzero(face_label)
+    if len(idx):
+        pts, pick = _sample_faces(v, f, area, idx, 2000, 2)
+        normals = face_n[pick]
+        keep = exposed(scene, pts, normals, size)
+        if keep.sum() >= 10:
+            pts, normals = pts[keep], normals[keep]
+    elif fp_n is not None:
+        pts, normals = fp, fp_n
+    else:
+        raise ConfigError(f"register: the twin labels {int((np.asarray(twin.mesh.part) == 1).sum())} feature "
+                          f"vertices and has {len(fp)} feature points; expected a labelled feature (check reconstruct)")
+    o = _exposed_mean_normal(scene, v, f, area, face_n, idx, size) if len(idx) else normals.mean(0)
+    if np.linalg.norm(o) < 0.15 and fp_n is not None:
+        o = fp_n.mean(0)
+    if np.linalg.norm(o) < 1e-6:
+        o = pts.mean(0) - obj_centre
+    o = o / np.linalg.norm(o)
+    return _frame_from_points(pts, normals, o, obj_centre, twin.feature_type)
+
+
+def exposed(scene: o3d.t.geometry.RaycastingScene, pts: np.ndarray, normals: np.ndarray, size_m: float,
+            tolerance_m: float = 3e-4) -> np.ndarray:
+    """(N,) bool: points that some outside viewpoint among 20 directions sees (not buried in the mesh)."""
+    dirs = _fibonacci(20)
+    facing = normals @ dirs.T > 0.05                              # (N, 32)
+    ii, jj = np.nonzero(facing)
+    far = 2.0 * size_m + 0.1
+    origins = pts[ii] + dirs[jj] * far
+    rays = np.concatenate([origins, -dirs[jj]], axis=1).astype(np.float32)
+    t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+    seen = np.zeros(len(pts), bool)
+    np.logical_or.at(seen, ii, t >= far - tolerance_m - 1e-5 * far)
+    return seen
+
+
+def _exposed_mean_normal(scene, v, f, area, face_n, idx, size_m, max_faces: int = 6000) -> np.ndarray:
+    """Area-weighted mean outward normal of faces `idx`, each weighted by the fraction of it seen from outside."""
+    if len(idx) > max_faces:
+        idx = np.random.default_rng(3).choice(idx, max_faces, replace=False, p=area[idx] / area[idx].sum())
+    a, b, c = v[f[idx, 0]], v[f[idx, 1]], v[f[idx, 2]]
+    g = (a + b + c) / 3.0
+    probes = np.concatenate([g, (g + a) / 2, (g + b) / 2, (g + c) / 2])
+    seen = exposed(scene, probes, np.tile(face_n[idx], (4, 1)), size_m).reshape(4, -1).mean(0)
+    total = (area[idx] * seen).sum()
+    return (area[idx, None] * seen[:, None] * face_n[idx]).sum(0) / max(total, 1e-12)
+
+
+def _frame_from_points(pts: np.ndarray, normals: np.ndarray, o: np.ndarray, obj_centre: np.ndarray,
+                       feature_type: str) -> tuple[np.ndarray, float]:
+    centre = pts.mean(0)
+    evals, evecs = np.linalg.eigh(np.cov((pts - centre).T))
+    if feature_type == "plane":
+        z = evecs[:, 0] * (1.0 if evecs[:, 0] @ o >= 0 else -1.0)
+        for _ in range(3):                                         # keep the face that looks along z, refit
+            face = normals @ z > np.cos(np.radians(30))
+            if face.sum() < 10:
+                break
+            c = pts[face].mean(0)
+            w, e = np.linalg.eigh(np.cov((pts[face] - c).T))
+            z = e[:, 0] * (1.0 if e[:, 0] @ z >= 0 else -1.0)
+        face = normals @ z > np.cos(np.radians(30))
+        sel = pts[face] if face.sum() >= 10 else pts
+        c = sel.mean(0)
+        x = _orthogonal(np.linalg.eigh(np.cov((sel - c).T))[1][:, 2], z)
+        y = np.cross(z, x)
+        u, w = (sel - c) @ x, (sel - c) @ y
+        origin = c + x * 0.5 * (u.max() + u.min()) + y * 0.5 * (w.max() + w.min())
+        extent = float(max(u.max() - u.min(), w.max() - w.min()))
+    elif feature_type == "edge":
+        x = evecs[:, 2] * (1.0 if evecs[:, 2] @ (centre - obj_centre) >= 0 else -1.0)
+        z = _orthogonal(o, x)
+        t = (pts - centre) @ x
+        mid = 0.5 * (t.max() + t.min())
+        slab = np.abs(t - mid) < max(0.05 * (t.max() - t.min()), 1e-4)
+        y = np.cross(z, x)
+        origin = centre + x * mid + z * ((pts[slab] - centre) @ z).max() + y * np.median((pts[slab] - centre) @ y)
+        extent = float(t.max() - t.min())
+    else:
+        z = o
+        x = _orthogonal(evecs[:, 2] if abs(evecs[:, 2] @ z) < 0.9 else evecs[:, 1], z)
+        d = (pts - centre) @ z
+        front = d > d.max() - max(0.001, 0.02 * (d.max() - d.min()))
+        origin = pts[front].mean(0) + z * (d.max() - d[front].mean())
+        extent = 0.0
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
+    return T, extent
+
+
+def _faces(twin: TwinFeature):
     v = np.asarray(twin.mesh.vertices, np.float64)
     f = np.asarray(twin.mesh.faces, np.int64)
     if len(f) == 0 or len(v) < 3:
@@ -37,98 +173,35 @@ def sample_twin(twin: TwinFeature, spacing_m: float, seed: int = 0, max_points: 
     cross = np.cross(b - a, c - a)
     area = 0.5 * np.linalg.norm(cross, axis=1)
     keep = area > 1e-14
-    f, a, b, c, cross, area = f[keep], a[keep], b[keep], c[keep], cross[keep], area[keep]
+    f, cross, area = f[keep], cross[keep], area[keep]
     face_n = cross / (2.0 * area[:, None])
+    signed = np.einsum("ij,ij->i", v[f[:, 0]] - v.mean(0), cross).sum()
+    if signed < 0:                 # inward winding (some scans and reconstructions): flip every normal
+        face_n = -face_n
     face_label = (part[f] == 1).sum(axis=1) >= 2
-    n = int(np.clip(area.sum() / spacing_m ** 2, 500, max_points))
-    rng = np.random.default_rng(seed)
-    pick = rng.choice(len(f), size=n, p=area / area.sum())
-    r1, r2 = rng.random(n), rng.random(n)
-    s = np.sqrt(r1)
-    pts = (1 - s)[:, None] * a[pick] + (s * (1 - r2))[:, None] * b[pick] + (s * r2)[:, None] * c[pick]
-    normals = _outward(v, f, face_n)[pick]
+    return v, f, area, face_n, face_label
+
+
+def _scene(v: np.ndarray, f: np.ndarray) -> o3d.t.geometry.RaycastingScene:
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
-    lo, hi = v.min(0), v.max(0)
-    return TwinSample(pts, normals, face_label[pick].astype(np.int32), cKDTree(pts),
-                      scene, (area[:, None] * (a + b + c) / 3.0).sum(0) / area.sum(), float(np.linalg.norm(hi - lo)))
+    return scene
 
 
-def twin_feature_frame(twin: TwinFeature) -> tuple[np.ndarray, float]:
-    """The twin's feature frame (4, 4) feature2twin and the feature's size in metres, from its labels.
-
-    Rules (DESIGN.md conventions): z starts as the area-weighted mean outward normal of the labelled
-    faces. plane: z = the normal of a plane fitted to the labelled surface, origin at the centre of
-    the labelled patch (a rim ring gives the ring's centre, in the air). edge: x along the labelled
-    strip pointing away from the object's centre (heel to tip), z the mean normal made orthogonal
-    to x, origin at the edge's outermost point halfway along it. vertex: z the mean normal (or the
-    strip's long axis when the labelled part is elongated), origin at the front-most labelled point.
-    """
-    v = np.asarray(twin.mesh.vertices, np.float64)
-    f = np.asarray(twin.mesh.faces, np.int64)
-    part = np.asarray(twin.mesh.part, np.int64)
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    cross = np.cross(b - a, c - a)
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    ok = area > 1e-14
-    face_n = np.zeros_like(cross)
-    face_n[ok] = cross[ok] / (2.0 * area[ok, None])
-    face_n = _outward(v, f, face_n)
-    centres = (a + b + c) / 3.0
-    obj_centre = (area[:, None] * centres).sum(0) / max(area.sum(), 1e-12)
-    lab = ((part[f] == 1).sum(axis=1) >= 2) & ok
-    if lab.sum() < 1:
-        pts = np.asarray(twin.feature_points, np.float64).reshape(-1, 3)
-        if len(pts) < 3:
-            raise ConfigError(f"register: the twin labels {int((part == 1).sum())} feature vertices and "
-                              f"{len(pts)} feature points; expected a labelled feature (check reconstruct)")
-        return _frame_from_points(pts, None, obj_centre, twin.feature_type)
-    # dense area-weighted sample of the labelled faces, so big and small triangles count by area
-    rng = np.random.default_rng(0)
-    idx = np.flatnonzero(lab)
-    pick = idx[rng.choice(len(idx), size=min(4000, max(400, 20 * len(idx))), p=area[idx] / area[idx].sum())]
-    r1, r2 = rng.random(len(pick)), rng.random(len(pick))
+def _sample_faces(v, f, area, idx, n, seed) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    pick = idx[rng.choice(len(idx), size=n, p=area[idx] / area[idx].sum())]
+    r1, r2 = rng.random(n), rng.random(n)
     s = np.sqrt(r1)
-    pts = (1 - s)[:, None] * a[pick] + (s * (1 - r2))[:, None] * b[pick] + (s * r2)[:, None] * c[pick]
-    mean_n = (area[idx, None] * face_n[idx]).sum(0)
-    return _frame_from_points(pts, mean_n, obj_centre, twin.feature_type)
+    a, b, c = v[f[pick, 0]], v[f[pick, 1]], v[f[pick, 2]]
+    return (1 - s)[:, None] * a + (s * (1 - r2))[:, None] * b + (s * r2)[:, None] * c, pick
 
 
-def _frame_from_points(pts: np.ndarray, mean_n: np.ndarray | None, obj_centre: np.ndarray,
-                       feature_type: str) -> tuple[np.ndarray, float]:
-    centre = pts.mean(0)
-    evals, evecs = np.linalg.eigh(np.cov((pts - centre).T))
-    e_small, e_mid, e_big = evecs[:, 0], evecs[:, 1], evecs[:, 2]
-    outward = centre - obj_centre if mean_n is None or np.linalg.norm(mean_n) < 1e-12 else mean_n
-    outward = outward / max(np.linalg.norm(outward), 1e-12)
-    if feature_type == "plane":
-        z = e_small * np.sign(e_small @ outward or 1.0)
-        x = _orthogonal(e_big, z)
-        rel = pts - centre
-        u, w = rel @ x, rel @ np.cross(z, x)
-        origin = centre + x * 0.5 * (u.max() + u.min()) + np.cross(z, x) * 0.5 * (w.max() + w.min())
-        extent = float(2.0 * np.percentile(np.hypot(u, w), 95))
-    elif feature_type == "edge":
-        x = e_big * np.sign(e_big @ (centre - obj_centre) or 1.0)
-        z = _orthogonal(outward, x)
-        t = (pts - centre) @ x
-        mid = 0.5 * (t.max() + t.min())
-        slab = np.abs(t - mid) < max(0.05 * (t.max() - t.min()), 1e-4)
-        zz = (pts[slab] - centre) @ z
-        origin = centre + x * mid + z * zz.max() + np.cross(z, x) * np.median((pts[slab] - centre) @ np.cross(z, x))
-        extent = float(t.max() - t.min())
-    else:
-        elongated = evals[2] > 4.0 * evals[1]
-        z = e_big * np.sign(e_big @ outward or 1.0) if elongated else outward
-        x = _orthogonal(e_big if not elongated else e_mid, z)
-        d = (pts - centre) @ z
-        front = d > d.max() - max(0.002, 0.02 * (d.max() - d.min()))
-        origin = pts[front].mean(0) + z * (d.max() - d[front].mean())
-        extent = 0.0
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, origin
-    return T, extent
+def _fibonacci(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    theta = np.pi * (1 + 5 ** 0.5) * i
+    return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], axis=1)
 
 
 def _orthogonal(v: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -137,14 +210,3 @@ def _orthogonal(v: np.ndarray, z: np.ndarray) -> np.ndarray:
     if np.linalg.norm(x) < 1e-9:
         x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
     return x / np.linalg.norm(x)
-
-
-def _outward(v: np.ndarray, f: np.ndarray, face_n: np.ndarray) -> np.ndarray:
-    """Face normals flipped, for the whole mesh at once, so that they point out of the enclosed volume.
-
-    Meshes from scans or reconstruction are not always consistently wound; when the signed volume is
-    negative the winding is inward and every normal is flipped.
-    """
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    signed = np.einsum("ij,ij->i", a - a.mean(0), np.cross(b - a.mean(0), c - a.mean(0))).sum()
-    return -face_n if signed < 0 else face_n

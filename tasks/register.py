@@ -1,0 +1,179 @@
+"""register: align the twin (its feature labelled) to the real cloud and carry the feature labels across.
+
+Steps (seed 000, Figure 3, improved): data preparation (outlier filtering, the twin's hull point
+cloud, normals), coarse alignment from pose hypotheses that survive any pose (every viewing
+direction of the twin, at several rolls, scaled to the cloud's silhouette), fine alignment by a
+two-sided similarity ICP that also matches the twin surface the sensor would see, a local
+refinement of the feature's neighbourhood for the real object's other proportions, and label
+transfer to the real points. Methods "icp", "fpfh" and "paper" are the baselines it is measured against.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Literal, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from flows.errors import PipelineError
+from tasks import codec
+from tasks.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, register_type
+from tasks.register_align import Poses, Side, agreement, query
+from tasks.register_default import align_default, local_radius
+from tasks.register_prep import PreparedCloud, check_cloud, prepare_cloud
+from tasks.register_twin import TwinSample, sample_twin, twin_feature_frame
+
+
+class RegisterConfig(BaseModel):
+    """Settings of the register stage; distances are in metres of the real cloud."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    method: Literal["default", "icp", "fpfh", "paper"] = "default"
+    voxel_size_m: float = Field(0.0025, gt=0.0)      # working resolution; other tolerances are multiples of it
+    min_points: int = Field(200, ge=10)              # fewer finite points than this is an error
+    flat_tolerance_m: float = Field(2e-4, ge=0.0)    # a cloud thinner than this in every direction is flat
+    min_fitness: float = Field(0.3, ge=0.0, le=1.0)  # fraction of real points the twin explains, below: error
+    n_views: int = Field(40, ge=4)                   # viewing directions tried for the coarse hypotheses
+    n_rolls: int = Field(12, ge=1)                   # rolls per viewing direction
+    n_candidates: int = Field(8, ge=1)               # hypotheses refined by coarse ICP
+    n_finalists: int = Field(3, ge=1)                # hypotheses refined at full resolution
+    local_refine: bool = True                        # refine the feature's neighbourhood on its own
+    feature_view_prior: float = Field(0.15, ge=0.0)   # tie-break: weight for poses under which the sensor sees the feature
+    sensor2cloud: Optional[tuple[tuple[float, ...], ...]] = None   # (4, 4) sensor pose; None = cloud in sensor frame
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Registration(Artifact):
+    """What register found. transforms (each (4, 4)): twin2cloud (similarity: scale * rotation, translation),
+    cloud2twin, feature_twin2cloud (the refined map used near the feature) and feature2cloud_prior (the
+    twin's feature frame carried to the cloud, rigid). labelled_cloud: the real points kept after outlier
+    filtering, in the cloud's frame, normals toward the sensor, labels 1 = feature, 0 = other."""
+
+    type_name: ClassVar[str] = "registration"
+    transforms: dict[str, np.ndarray]
+    fitness: float
+    inlier_rmse_m: float
+    labelled_cloud: PointCloud
+    feature_type: FeatureType
+    feature_extent_m: float
+    method: str
+    diagnostics: tuple[dict[str, Any], ...] = field(default_factory=tuple)
+
+    def parts(self) -> dict[str, bytes]:
+        meta = {"schema": self.schema_version, "method": self.method, "fitness": _round(self.fitness),
+                "inlier_rmse_m": _round(self.inlier_rmse_m), "feature_type": self.feature_type,
+                "feature_extent_m": _round(self.feature_extent_m),
+                "transforms": {k: _round(np.asarray(v, np.float64)).tolist() for k, v in sorted(self.transforms.items())},
+                "diagnostics": [_jsonable(d) for d in self.diagnostics]}
+        return {"registration.json": codec.json_bytes(meta), "labelled_cloud.ply": self.labelled_cloud.ply()}
+
+    @classmethod
+    def from_parts(cls, parts: dict[str, bytes]) -> "Registration":
+        meta = codec.json_load(parts["registration.json"])
+        return cls({k: np.asarray(v, np.float64) for k, v in meta["transforms"].items()}, meta["fitness"],
+                   meta["inlier_rmse_m"], PointCloud.from_ply(parts["labelled_cloud.ply"]), meta["feature_type"],
+                   meta["feature_extent_m"], meta["method"], tuple(meta["diagnostics"]))
+
+
+register_type(Registration)
+
+
+def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Registration:
+    """Align `twin` (twin frame) to `cloud` (sensor frame, or cfg.sensor2cloud) and label the feature's real points.
+
+    Raises PipelineError when the cloud has too few points, is flat, or the best alignment explains
+    less than cfg.min_fitness of the real points.
+    """
+    sensor2cloud = np.eye(4) if cfg.sensor2cloud is None else np.asarray(cfg.sensor2cloud, np.float64)
+    cloud2sensor = np.linalg.inv(sensor2cloud)
+    pts = np.asarray(cloud.points, np.float64)
+    finite = check_cloud(pts, cfg.min_points, cfg.flat_tolerance_m)
+    pts_s = pts[finite] @ cloud2sensor[:3, :3].T + cloud2sensor[:3, 3]
+    diag: list[dict[str, Any]] = []
+    prepared = prepare_cloud(pts_s, cfg.voxel_size_m, cfg.min_points)
+    diag.append({"step": "prepare_cloud", "points_in": int(len(pts)), "nonfinite": int((~finite).sum()),
+                 "outliers_removed": prepared.n_outliers, "working_points": int(len(prepared.points))})
+    tw = sample_twin(twin, cfg.voxel_size_m, cfg.seed)
+    feature2twin, extent_twin = twin_feature_frame(twin)
+    diag.append({"step": "prepare_twin", "hull_points": int(len(tw.points)), "feature_points": int(tw.label.sum()),
+                 "twin_size_m": tw.size_m})
+    if cfg.method == "default":
+        global_pose, local_pose = align_default(tw, prepared, feature2twin, extent_twin, cfg, diag)
+    else:
+        from tasks.register_baselines import BASELINES
+        global_pose, local_pose = BASELINES[cfg.method](tw, twin, prepared, feature2twin, extent_twin, cfg, diag)
+    fine_twin = Side(tw.points, tw.normals, tw.tree)
+    cloud_side = Side(prepared.points, prepared.normals, prepared.tree)
+    fitness, coverage, rmse = (float(a[0]) for a in agreement(global_pose, fine_twin, tw.scene, cloud_side,
+                                                             3.0 * cfg.voxel_size_m))
+    diag.append({"step": "agreement", "fitness": fitness, "coverage": coverage, "inlier_rmse_m": rmse,
+                 "scale": float(global_pose.s[0])})
+    if fitness < cfg.min_fitness:
+        raise PipelineError(f"register: fitness {fitness:.2f} < min_fitness {cfg.min_fitness:.2f} (share of real "
+                            f"points within {3 * cfg.voxel_size_m * 1000:.1f} mm of the aligned twin); check that "
+                            f"the cloud shows the tool named in the task, or try a larger voxel_size_m")
+    labels = transfer_labels(tw, global_pose, local_pose, prepared, feature2twin, extent_twin, cfg.voxel_size_m)
+    diag.append({"step": "transfer_labels", "feature_points": int(labels.sum())})
+    T_global = global_pose.matrices()[0]
+    T_local = local_pose.matrices()[0]
+    prior = T_local @ feature2twin
+    prior[:3, :3] = _orthonormal(prior[:3, :3])
+    normals_cloud = prepared.normals[query(prepared.tree, prepared.full)[1]]
+    out_pts = prepared.full @ sensor2cloud[:3, :3].T + sensor2cloud[:3, 3]
+    out_nrm = normals_cloud @ sensor2cloud[:3, :3].T
+    transforms = {"twin2cloud": sensor2cloud @ T_global, "cloud2twin": np.linalg.inv(sensor2cloud @ T_global),
+                  "feature_twin2cloud": sensor2cloud @ T_local, "feature2cloud_prior": sensor2cloud @ prior}
+    return Registration(transforms, fitness, rmse, PointCloud(out_pts, out_nrm, None, labels.astype(np.int32)),
+                        twin.feature_type, float(extent_twin * local_pose.s[0]), cfg.method, tuple(diag))
+
+
+def transfer_labels(tw: TwinSample, global_pose: Poses, local_pose: Poses, prepared: PreparedCloud,
+                    feature2twin: np.ndarray, extent_twin: float, voxel_m: float) -> np.ndarray:
+    """(N,) int labels for prepared.full: 1 where the nearest twin point (under the local map near the
+    feature, the global map elsewhere) is a feature point within 2 voxels."""
+    labels = np.zeros(len(prepared.full), np.int64)
+    lab_pts = tw.points[tw.label == 1]
+    if not len(lab_pts):
+        return labels
+    reach = float(np.linalg.norm(lab_pts - feature2twin[:3, 3], axis=1).max())
+    radius = local_radius(extent_twin, tw.size_m)
+    for pose, limit in ((global_pose, None), (local_pose, 1.5 * radius)):
+        Y = (prepared.full - pose.t[0]) @ pose.R[0] / pose.s[0]
+        r = np.linalg.norm(Y - feature2twin[:3, 3], axis=1)
+        near = np.flatnonzero(r < reach + 3.0 * voxel_m / pose.s[0])
+        d, j = query(tw.tree, Y[near])
+        lab = (tw.label[j] == 1) & (d * pose.s[0] < 2.0 * voxel_m)
+        if limit is None:
+            labels[near] = lab
+        else:
+            inside = r[near] < limit
+            labels[near[inside]] = lab[inside]
+    return labels
+
+
+def _orthonormal(M: np.ndarray) -> np.ndarray:
+    u, _, vt = np.linalg.svd(M)
+    R = u @ vt
+    if np.linalg.det(R) < 0:
+        u[:, -1] *= -1
+        R = u @ vt
+    return R
+
+
+def _round(x):
+    return np.round(x, 10) if isinstance(x, np.ndarray) else float(round(float(x), 10))
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return _round(obj)
+    return obj
