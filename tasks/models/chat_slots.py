@@ -156,20 +156,21 @@ def overlay(rgb: np.ndarray, mask: np.ndarray, alpha: float = 0.5) -> np.ndarray
 
 
 def knowledge_vocabulary(folder: Optional[Path] = None) -> dict[str, list[str]]:
-    """Names the offline stages know (tools, targets, feature keys), read from the knowledge base YAML."""
+    """The tasks the offline stages know, as "tool / target / feature_key" names read from the knowledge base
+    YAML (the procedural twin and the geometric detector are keyed on these three)."""
     from tasks.models.knowledge import DEFAULT_KNOWLEDGE_DIR
 
-    out: dict[str, list[str]] = {"tool": [], "target": [], "feature_key": []}
+    keys = ("tool", "target", "feature_key")
+    names: list[str] = []
     for f in sorted(Path(folder or DEFAULT_KNOWLEDGE_DIR).glob("*.yaml")):
         try:
             data = yaml.safe_load(f.read_text()) or {}
         except (OSError, yaml.YAMLError):
             continue
         for t in data.get("tasks", []) or []:
-            for k in out:
-                if isinstance(t, dict) and isinstance(t.get(k), str):
-                    out[k].append(t[k])
-    return out
+            if isinstance(t, dict) and all(isinstance(t.get(k), str) for k in keys):
+                names.append(" / ".join(t[k] for k in keys))
+    return {" / ".join(keys): names}
 
 
 def source_fingerprint(modules) -> str:

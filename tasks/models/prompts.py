@@ -49,8 +49,9 @@ INTERPRET_SYSTEM = (
 
 
 def interpret_messages(request: str, vocabulary: Optional[dict[str, list[str]]] = None) -> tuple[str, list[dict]]:
-    """(system, messages) for the interpret slot. `vocabulary` {"tool": [...], "target": [...],
-    "feature_key": [...]} lists names the offline stages know; the model is asked to reuse them when they fit."""
+    """(system, messages) for the interpret slot. `vocabulary` {heading: [names]} lists names the offline stages
+    know (e.g. {"tool / target / feature_key": ["hammer / nail / striking_face"]}); the model is asked to reuse
+    them when they fit."""
     keys = ", ".join(f'"{k}"' for k in PAPER_EXAMPLE_ANSWER)
     lines = [
         f"Task request: \"{request}\"",
@@ -62,7 +63,8 @@ def interpret_messages(request: str, vocabulary: Optional[dict[str, list[str]]] 
         "Answer: " + json.dumps(PAPER_EXAMPLE_ANSWER),
     ]
     if vocabulary:
-        lines += ["", "When an object or feature is one of these names, use the name exactly as written:"]
+        lines += ["", "These are known tasks; when the request is one of them, or its objects or feature are among "
+                      "these, use the names exactly as written:"]
         lines += [f"  {k}: {', '.join(sorted(set(v)))}" for k, v in vocabulary.items() if v]
     return INTERPRET_SYSTEM, [{"role": "user", "content": "\n".join(lines)}]
 
