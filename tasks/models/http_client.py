@@ -114,7 +114,8 @@ class HttpClient:
             except httpx.TimeoutException:
                 entry["error"] = f"timed out after {s.timeout_s:g} s"
             except httpx.TransportError as e:
-                entry["error"] = f"could not connect ({type(e).__name__}: {scrub(str(e), key)})"
+                what = "could not connect" if isinstance(e, httpx.ConnectError) else "connection failed"
+                entry["error"] = f"{what} ({type(e).__name__}: {scrub(str(e), key)})"
             else:
                 entry["status"] = resp.status_code
                 if resp.status_code < 300:

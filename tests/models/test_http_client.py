@@ -87,7 +87,7 @@ def test_a_dropped_connection_then_success(key_env):
     with FakeProvider("openai", lambda r: openai_chat("ok"), script=(Drop(),), key=key_env) as fake:
         c = _client(fake.base_url + "/v1")
         assert _post(c)["choices"][0]["message"]["content"] == "ok"
-    assert len(c.exchanges) == 2 and "could not connect" in c.exchanges[0]["error"]
+    assert len(c.exchanges) == 2 and "connection failed" in c.exchanges[0]["error"]
 
 
 def test_a_refused_key_is_a_config_error_naming_the_variable_and_not_retried(key_env, monkeypatch):
