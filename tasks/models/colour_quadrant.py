@@ -3,9 +3,11 @@ colour the request names, by colour analysis instead of a VLM.
 
 Steps: parse the colour name (orange, blue-green, purple, ...); find the wheel (the largest strongly
 coloured, roughly elliptical blob, holes such as a white hub filled); white-balance by grey world on
-the background around the wheel (so a colour cast or dim light does not move hues); sample the wheel
-along rays in CIELAB; pick the angles whose hue is nearest the named colour's; their circular centre,
-as an angle about the wheel centre in the picture, names the quadrant. A colour it cannot parse, or
+the background around the wheel, with a per-channel plane fitted to it so uneven light is divided out
+(a colour cast or dim light then does not move hues); sample the wheel along rays in CIELAB; anchor
+warm hues on the wheel's lightest strong colour, its yellow, to undo what a tinted background left;
+pick the angles whose hue is nearest the named colour's; their circular centre, as an angle about
+the wheel centre in the picture, names the quadrant. A colour it cannot parse, or
 one the wheel does not show, gives "not_recognized".
 """
 from __future__ import annotations
@@ -79,6 +81,8 @@ class ColourQuadrant:
         max_hue_error_deg: float = Field(45.0, gt=0)  # no wheel hue this close: the colour is not on the wheel
         region_tol_deg: float = Field(8.0, ge=0)      # angles this near the best hue count as the colour's region
         bins: int = Field(120, ge=16)
+        flatten: bool = True                          # divide out light falling off across the background
+        yellow_anchor: bool = True                    # correct warm hues by the wheel's lightest, yellowish part
 
     def __init__(self, settings: "ColourQuadrant.Settings | None" = None):
         self.settings = settings or ColourQuadrant.Settings()
@@ -96,7 +100,7 @@ class ColourQuadrant:
         if isinstance(found, str):
             return QuadrantAnalysis(NOT_RECOGNIZED, colour, found)
         (cx, cy), (ax, bx), rot, mask = found
-        lin = _white_balance(img, mask)
+        lin = _white_balance(img, mask, s.flatten)
         t, img_ang, lab = _sample_rays(lin, (cx, cy), (ax, bx), rot, s.bins)
         a, b = lab[..., 1], lab[..., 2]
         chroma = np.hypot(a, b)
@@ -104,6 +108,8 @@ class ColourQuadrant:
         hue = np.degrees(np.arctan2(b, a))
         ref = _srgb_to_lab(np.array(REFERENCE_SRGB[colour], np.float64) / 255.0)
         ref_h = float(np.degrees(np.arctan2(ref[2], ref[1])))
+        if s.yellow_anchor:
+            hue = _anchor_on_yellow(hue, lab[..., 0], chroma, ok)
         err = np.abs((hue - ref_h + 180.0) % 360.0 - 180.0)
         err = np.where(ok, err, np.nan)
         with np.errstate(all="ignore"):
@@ -164,15 +170,28 @@ def _find_wheel(img: np.ndarray, s) -> tuple | str:
     return (cx, cy), (w / 2, h / 2), float(rot), filled.astype(bool)
 
 
-def _white_balance(img: np.ndarray, wheel: np.ndarray) -> np.ndarray:
-    """Linear RGB with grey-world gains from the background around the wheel (whole picture if too little)."""
+def _white_balance(img: np.ndarray, wheel: np.ndarray, flatten: bool = True) -> np.ndarray:
+    """Linear RGB with grey-world gains from the background around the wheel (whole picture if too
+    little); with flatten, each channel's gain is a plane fitted to the background, so light falling
+    off across the picture is divided out too."""
     lin = _to_linear(img)
     k = max(5, int(round(min(img.shape[:2]) / 20)) | 1)
     near = cv2.dilate(wheel.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))).astype(bool)
     bg = lin[~near]
-    ref = np.median(bg, axis=0) if len(bg) > 0.03 * wheel.size else lin.reshape(-1, 3).mean(0)
-    gains = ref.mean() / np.maximum(ref, 1e-6)
-    out = lin * gains
+    if len(bg) <= 0.03 * wheel.size:
+        ref = lin.reshape(-1, 3).mean(0)
+        out = lin * (ref.mean() / np.maximum(ref, 1e-6))
+    elif flatten:
+        h, w = wheel.shape
+        yy, xx = np.mgrid[0:h, 0:w]
+        A = np.stack([np.ones(h * w), xx.ravel() / w - 0.5, yy.ravel() / h - 0.5], 1)
+        sel = ~near.ravel()
+        coef, *_ = np.linalg.lstsq(A[sel], lin.reshape(-1, 3)[sel], rcond=None)
+        fit = np.maximum((A @ coef).reshape(h, w, 3), 1e-4)
+        out = lin / fit * float(np.median(bg, axis=0).mean())
+    else:
+        ref = np.median(bg, axis=0)
+        out = lin * (ref.mean() / np.maximum(ref, 1e-6))
     return out / max(float(np.percentile(out, 99.5)), 1e-6)      # exposure: brightest pixels to 1
 
 
@@ -195,6 +214,24 @@ def _image_angle(t: float, axes, rot_deg: float) -> float:
     u, v = axes[0] * np.cos(t), axes[1] * np.sin(t)
     dx, dy = c * u - s * v, s * u + c * v
     return float(np.degrees(np.arctan2(-dy, dx)) % 360.0)
+
+
+def _anchor_on_yellow(hue: np.ndarray, L: np.ndarray, chroma: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Every wheel's lightest strong colour is its yellow: shift hues near it so that it reads as the
+    reference yellow (at most 20 deg, fading out 50 deg of hue away), undoing a residual cast."""
+    ref = _srgb_to_lab(np.array(REFERENCE_SRGB["yellow"], np.float64) / 255.0)
+    ref_h = float(np.degrees(np.arctan2(ref[2], ref[1])))
+    with np.errstate(all="ignore"):
+        Lb = np.nanmedian(np.where(ok, L, np.nan), axis=1)
+        Cb = np.nanmedian(np.where(ok, chroma, np.nan), axis=1)
+        hb = np.degrees(np.angle(np.nansum(np.where(ok, np.exp(1j * np.radians(hue)), 0), axis=1)))
+    near = (np.abs((hb - ref_h + 180) % 360 - 180) < 35) & (Cb > 30)
+    if not near.any():
+        return hue
+    i = int(np.nanargmax(np.where(near, Lb, -np.inf)))
+    delta = float(np.clip((ref_h - hb[i] + 180) % 360 - 180, -20, 20))
+    dist = np.abs((hue - hb[i] + 180) % 360 - 180)
+    return hue + delta * np.clip(1 - dist / 50.0, 0, 1)
 
 
 def _region(score: np.ndarray, best: int, limit: float) -> np.ndarray:

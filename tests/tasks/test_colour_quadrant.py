@@ -57,3 +57,11 @@ def test_answers_outside_the_wheel_are_not_recognized():
     strict = ColourQuadrant(ColourQuadrant.Settings(max_hue_error_deg=10))
     green = strict.analyse(img, "point to the green colour")      # the seed's four colours hold no green
     assert green.label == NOT_RECOGNIZED and "looks green" in green.reason
+
+
+def test_tinted_background_does_not_swap_neighbouring_warm_colours():
+    # a yellowish table: grey world on it leaves a cast that the yellow anchor removes
+    img, truth = render_wheel(WheelImageParams(background_rgb=(226, 232, 192), rotation_deg=-20.0, borders=False))
+    be = ColourQuadrant()
+    for name in ("yellow", "yellow-orange", "orange", "red-orange"):
+        assert be.quadrant(img, f"point to the {name} colour") == truth.quadrant(name), name
