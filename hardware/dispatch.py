@@ -155,12 +155,22 @@ class _Run:
 
     def move(self, index: int, pose: str, servo: np.ndarray, time_ms: int, frame: Optional[bytes] = None) -> None:
         frame = frame if frame is not None else _encode(servo, time_ms, self.model, self.cfg)
+        wait_ms = (time_ms if self.serial else self.cfg.seed_move_ms) + self.cfg.settle_ms
         self._send(index, pose, frame)
         self.last_sent = servo
-        wait_ms = (time_ms if self.serial else self.cfg.seed_move_ms) + self.cfg.settle_ms
         time.sleep(wait_ms / 1000.0)
         if self.serial and self.cfg.verify:
-            self.verify(index, pose, servo)
+            reconnects = self.link.reconnects
+            try:
+                self.verify(index, pose, servo)
+            except HardwareError:
+                if self.link.reconnects == reconnects:
+                    raise
+                # the link was re-opened while verifying: the frame may have been lost, send it once more
+                self.notes.append(f"re-sent pose {pose!r} after a reconnect")
+                self._send(index, pose, frame)
+                time.sleep(wait_ms / 1000.0)
+                self.verify(index, pose, servo)
 
     def verify(self, index: int, pose: str, servo: np.ndarray) -> None:
         for attempt in range(2):
@@ -223,6 +233,7 @@ class _Run:
     def _send(self, index: int, pose: str, frame: bytes) -> None:
         for attempt in range(self.cfg.retries + 1):
             try:
+                self.link.probe()
                 self.link.write(frame)
                 self.sent.append(SentFrame(index=index, pose=pose, frame=_show(frame, self.cfg),
                                            t_s=round(time.monotonic() - self._t0, 3)))
@@ -243,7 +254,7 @@ class _Run:
             except LinkError as e:
                 if attempt == self.cfg.retries:
                     raise
-                self.notes.append(f"read of servo {sid} failed ({e}); retrying ({attempt + 1}/{self.cfg.retries})")
+                self.notes.append(f"read of servo {sid} failed ({e}); reconnecting ({attempt + 1}/{self.cfg.retries})")
                 time.sleep(self.cfg.retry_backoff_s * (attempt + 1))
                 self.link.reconnect()
         raise AssertionError("unreachable")

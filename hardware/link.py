@@ -106,6 +106,22 @@ class Link:
         self._pending = pending[1:]
         return pending[0]
 
+    def probe(self) -> None:
+        """LinkError if the peer has gone (a socket:// peer that closed); unread bytes are kept."""
+        port = self._require()
+        try:
+            port.timeout = 0
+            waiting = port.read(1)
+        except (serial.SerialException, OSError) as e:
+            raise LinkError(f"the arm link {self.url} is down: {e}") from None
+        finally:
+            try:
+                port.timeout = self.timeout_s
+            except (serial.SerialException, OSError):
+                pass
+        if waiting:
+            self._pending.extend(self._parser.feed(waiting))
+
     def drain(self) -> bytes:
         """Read whatever is waiting (e.g. stale replies) without blocking."""
         port = self._require()

@@ -75,6 +75,7 @@ class SimulatedDofbot:
     pty: bool = False
     seed_move_ms: int = P.SEED_MOVE_MS
     start_pose: str = "home"
+    drop_after: Optional[int] = None      # fault injection: close the client's connection after N commands
     on_command: Optional[Callable[[Received], None]] = None
     received: list[Received] = field(default_factory=list)
 
@@ -182,6 +183,9 @@ class SimulatedDofbot:
         session = _Session(self, "tcp", lambda b: conn.sendall(b))
         with conn:
             while not self._stop.is_set():
+                if self.drop_after is not None and len(self.received) >= self.drop_after:
+                    self.drop_after = None
+                    return
                 try:
                     chunk = conn.recv(1024)
                 except socket.timeout:

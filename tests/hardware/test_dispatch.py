@@ -94,3 +94,15 @@ def test_no_arm_on_the_link_is_a_clear_failure(plan, model):
     with pytest.raises(DispatchError, match="could not open the arm link") as e:
         dispatch(plan, model, DispatchConfig(link=url, execute=True, **FAST))
     assert e.value.log.sent == [] and "none possible" in e.value.log.safe_action
+
+
+@pytest.mark.parametrize("protocol,drop_after", [("seed-tcp", 3), ("yahboom-serial", 20)])
+def test_dropped_connection_is_reconnected_and_every_command_arrives_once(plan, model, protocol, drop_after):
+    # yahboom-serial: torque + 6 reads, then a move and 6 reads per command, so 20 drops mid-plan
+    with SimulatedDofbot(model=model, seed_move_ms=20, drop_after=drop_after) as sim:
+        cfg = DispatchConfig(link=sim.tcp_url, protocol=protocol, execute=True, **(FAST | {"settle_ms": 60}))
+        log = dispatch(plan, model, cfg)
+        moves = sim.moves()
+    assert log.completed and any("reconnect" in n for n in log.notes)
+    assert len(moves) == len(plan.commands)
+    assert np.abs(np.array(moves) - [c.servo_deg for c in plan.commands]).max() < 0.05
