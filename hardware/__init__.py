@@ -1,0 +1,1 @@
+"""Arm hardware: the arm model, servo mapping, wire protocols, the link, a simulated arm, dispatch and capture."""

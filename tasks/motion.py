@@ -7,9 +7,9 @@ import math
 from typing import ClassVar, Literal, Optional
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from flows.errors import PipelineError, SafetyError
+from flows.errors import SafetyError
 from hardware.arm_model import ArmModel
 from hardware.servo import joint_to_servo, quantize_servo, servo_ranges, servo_to_joint
 from tasks.artifacts import FeatureFrame, JsonArtifact, register_type
@@ -38,6 +38,15 @@ class MotionConfig(BaseModel):
     camera2base: tuple[tuple[float, float, float, float], ...] = _CAMERA2BASE
     gripper_deg: Optional[float] = None               # default: the arm model's pointing gripper angle
     home_pose: Optional[str] = None                   # default: the arm model's home pose
+
+    @field_validator("camera2base")
+    @classmethod
+    def _rigid(cls, v):
+        T = np.asarray(v, np.float64)
+        if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]) or \
+                not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4) or np.linalg.det(T[:3, :3]) < 0:
+            raise ValueError("must be a 4x4 rigid transform (rotation, translation, last row 0 0 0 1)")
+        return v
 
 
 class JointCommand(BaseModel):

@@ -43,13 +43,12 @@ def test_seed_text_frames_over_tcp(sim):
 
 
 def test_seed_server_reads_only_the_first_command_per_read(sim):
-    sim_ = sim
-    with Link(sim_.tcp_url) as link:
+    with Link(sim.tcp_url) as link:
         link.write(P.seed_frame([90] * 6) + P.seed_frame([80] * 6))
-        assert _wait_for(lambda: len(sim_.received) == 1)
+        assert _wait_for(lambda: len(sim.received) == 1)
         time.sleep(0.05)
-    assert len(sim_.moves()) == 1 and sim_.moves()[0] == [90] * 6
-    assert "ignored" in sim_.records()[0]["note"]
+    assert len(sim.moves()) == 1 and sim.moves()[0] == [90] * 6
+    assert "ignored" in sim.records()[0]["note"]
 
 
 def test_serial_frames_on_the_pty_move_over_time_and_read_back(sim):

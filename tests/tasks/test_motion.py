@@ -92,3 +92,9 @@ def test_check_plan_catches_a_tampered_plan(model):
     bad = plan.model_copy(update={"commands": cmds})
     with pytest.raises(SafetyError):
         check_plan(bad, model, MotionConfig(max_step_deg=180))
+
+
+def test_camera2base_must_be_rigid():
+    from pydantic import ValidationError
+    with pytest.raises(ValidationError, match="rigid"):
+        MotionConfig(camera2base=((2.0, 0, 0, 0), (0, 1.0, 0, 0), (0, 0, 1.0, 0), (0, 0, 0, 1.0)))
