@@ -119,7 +119,7 @@ def ik_tilted(model: ArmModel, target_pos: np.ndarray, tool_dir: np.ndarray, q_c
     the whole angle between the wanted and the used direction. target_pos (..., 3), tool_dir (..., 3)."""
     first = ik(model, target_pos, tool_dir, q_current, tool_x)
     n_steps = int(np.floor(max_tilt_deg / step_deg + 1e-9)) if step_deg > 0 else 0
-    if n_steps == 0 or bool(np.all(first.success)) or first.success.ndim == 0 and bool(first.success):
+    if n_steps == 0 or bool(np.all(first.success)):
         return first
     pos = np.asarray(target_pos, np.float64).reshape(-1, 3)
     shape = first.success.shape
@@ -141,9 +141,9 @@ def ik_tilted(model: ArmModel, target_pos: np.ndarray, tool_dir: np.ndarray, q_c
     pick = np.argmax(res.success, axis=1)
     rows = np.arange(len(todo))
     found = res.success[rows, pick]
-    fields = {k: np.array(getattr(first, k)).reshape((-1,) + getattr(first, k).shape[len(shape):]).copy()
-              for k in ("success", "q", "branch", "orientation_residual_rad", "tool_dir", "reason_code",
-                        "fail_joint", "fail_value_rad", "wrist_distance_m")}
+    keys = ("success", "q", "branch", "orientation_residual_rad", "tool_dir", "reason_code", "fail_joint",
+            "fail_value_rad", "wrist_distance_m")
+    fields = {k: getattr(first, k).reshape((-1,) + getattr(first, k).shape[len(shape):]).copy() for k in keys}
     idx = todo[found]
     sel = (rows[found], pick[found])
     for k in fields:
