@@ -19,6 +19,10 @@ from flows.stages import KeyParts, Stage, StageFailed, explain_change, flat_sett
 from flows.store import ArtifactStore
 
 
+# How patiently a backend waits or retries never changes its answer: a new timeout must not re-ask a paid model.
+NOT_IN_CACHE_KEY = frozenset({"timeout_s", "max_retries", "backoff_s", "max_backoff_s"})
+
+
 @dataclass
 class StageReport:
     name: str
@@ -98,7 +102,7 @@ class Run:
     def key_parts(self, stage: Stage) -> KeyParts:
         stage_cfg = getattr(self.cfg.stages, stage.name, None) if stage.config else None
         backend_settings = getattr(self.cfg.backends, stage.slot) if stage.slot else None
-        backend = flat_settings(backend_settings)
+        backend = {k: v for k, v in flat_settings(backend_settings).items() if k not in NOT_IN_CACHE_KEY}
         if backend_settings is not None:
             cls = self.flow.slots[stage.slot][backend_settings.kind]
             if hasattr(cls, "fingerprint_settings"):
@@ -173,6 +177,9 @@ class Run:
                     artifact, meta={"stage": stage.name, "output": name})
                 self._loaded[f"{stage.name}.{name}"] = artifact
             raise failed.error from None
+        except TwinframeError:
+            self._keep_model_log(stage, backend)   # what a paid model was asked and said is never lost
+            raise
         unexpected = set(produced) ^ set(stage.outputs)
         if unexpected:
             raise PipelineError(f"{stage.name} produced outputs {sorted(produced)} but declares "
@@ -187,6 +194,15 @@ class Run:
             self.store.commit(key, {"outputs": outputs, "stage": stage.name, "key_parts": parts.as_dict(),
                                     "created": time.time(), "run_id": self.run_id})
         return outputs
+
+    def _keep_model_log(self, stage: Stage, backend) -> None:
+        exchanges = list(getattr(backend, "exchanges", None) or [])
+        if exchanges and "modellog" in stage.outputs:
+            from tasks.artifacts import ModelLog
+            log = ModelLog(backend=getattr(backend.settings, "kind", ""), exchanges=exchanges)
+            self.digests[f"{stage.name}.modellog"] = self.store.put_artifact(
+                log, meta={"stage": stage.name, "output": "modellog"})
+            backend.exchanges.clear()
 
     def _backend(self, slot: str):
         if slot not in self._backends:
