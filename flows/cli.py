@@ -246,8 +246,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _extra_commands() -> list:
     """Subcommands that live in their own modules, each exposing add_command(subparsers)."""
-    from flows import cli_capture, doctor
-    return [cli_capture.add_command, doctor.add_command]
+    from flows import cli_arm, cli_capture, doctor
+    return [cli_capture.add_command, cli_arm.add_commands, doctor.add_command]
 
 
 _EXTRA_COMMANDS = _extra_commands()

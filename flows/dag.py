@@ -58,7 +58,7 @@ def _run_detect(inputs, cfg, backend, run_cfg):
 DETECT = Stage(
     name="detect", run=_run_detect, outputs={"detections": Detections, "modellog": ModelLog},
     inputs=("twin.twins", "interpret.taskspec"), config=detect_mod.DetectConfig, slot="detect",
-    code=("tasks.detect", "tasks.models.contact_geometry"),
+    code=("tasks.detect", "tasks.models.contact_geometry", "tasks.models.procedural"),
     doc="twin images + relation query -> a box per image (or why there is none)")
 
 
@@ -92,7 +92,7 @@ SCORE = Stage(
     outputs={"scores": Scores, "overlays": Pictures, "sheet": Picture, "modellog": ModelLog},
     inputs=("twin.twins", "detect.detections", "segment.masks", "interpret.taskspec"),
     config=score_mod.ScoreConfig, slot="score",
-    code=("tasks.score", "tasks.models.geometric_quality", "tasks.overlays"),
+    code=("tasks.score", "tasks.models.geometric_quality", "tasks.models.depth_lift", "tasks.overlays"),
     doc="candidates -> a score and reason each, the chosen view, pictures of all four")
 
 
@@ -105,7 +105,7 @@ def _run_reconstruct(inputs, cfg, backend, run_cfg):
 RECONSTRUCT = Stage(
     name="reconstruct", run=_run_reconstruct, outputs={"twin_feature": TwinFeature, "modellog": ModelLog},
     inputs=("twin.twins", "segment.masks", "score.scores"), config=reconstruct_mod.ReconstructConfig,
-    slot="reconstruct", code=("tasks.reconstruct", "tasks.models.depth_lift"),
+    slot="reconstruct", code=("tasks.reconstruct", "tasks.models.depth_lift", "tasks.models.procedural"),
     doc="chosen image + mask -> twin mesh with the feature labelled, feature points (twin frame)")
 
 

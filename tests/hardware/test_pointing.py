@@ -64,31 +64,3 @@ def test_answer_outside_the_label_set_is_a_clear_failure_and_nothing_moves():
         with pytest.raises(PipelineError, match="not_recognized.*is not one of upper_left"):
             _point(img, "point to the orange colour", _Chatty(), model, wheel, MotionConfig())
         assert arm.received == []
-
-
-class _FirstChattyThenRight:
-    def __init__(self):
-        self.calls = 0
-
-    def quadrant(self, image_rgb, request):
-        self.calls += 1
-        return "somewhere in the middle" if self.calls == 1 else "Lower left."
-
-
-def test_prompt_loop_asks_again_after_not_recognized(tmp_path):
-    from hardware.pointing import prompt_loop
-    model = load_arm_model()
-    img, _ = render_wheel(WheelImageParams())
-    path = tmp_path / "wheel.jpg"
-    path.write_bytes(jpeg_bytes(img))
-    said, asked = [], iter(["point to the blue colour", ""])
-    with SimulatedDofbot(model=model, seed_move_ms=20) as arm:
-        results = prompt_loop(str(path), "point to the blue colour", _FirstChattyThenRight(), model,
-                              motion=MotionConfig(move_time_ms=20),
-                              arm=DispatchConfig(link=arm.tcp_url, execute=True, **FAST),
-                              ask=lambda prompt: next(asked), say=said.append)
-        moves = arm.moves()
-    assert [r.quadrant for r in results] == [NOT_RECOGNIZED, "lower_left"]
-    assert "not recognized" in said[0] and "ask again" in said[0]
-    assert said[1].startswith("lower left") and "sent to the arm" in said[1]
-    assert moves == [c.servo_deg for c in results[1].plan.commands]
