@@ -29,6 +29,8 @@ def prefect_api(tmp_path_factory):
     port = _free_port()
     prefect_env.ensure_server(port)
     os.environ["PREFECT_API_URL"] = f"http://127.0.0.1:{port}/api"
+    # Flows run in this process too; their log lines need not outlive the server at teardown.
+    os.environ.setdefault("PREFECT_LOGGING_TO_API_ENABLED", "false")
     yield os.environ["PREFECT_API_URL"]
     prefect_env.stop_server()
 
