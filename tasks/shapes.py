@@ -9,7 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import trimesh
+from tasks.lazy import lazy_import
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 from flows.errors import ConfigError
 from tasks.shapes_prims import Parts

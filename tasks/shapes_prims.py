@@ -4,8 +4,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import trimesh
-from trimesh import creation
+from tasks.lazy import lazy_import
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 
 def frame(origin, z, x) -> np.ndarray:
@@ -29,7 +29,7 @@ def rot_y(angle_rad: float) -> np.ndarray:
 def lathe(profile_rz, sections: int = 32, transform: np.ndarray | None = None) -> trimesh.Trimesh:
     """Solid of revolution about +z. profile_rz (K, 2) of (radius, z), starting and ending on the axis (r = 0)
     or closed (first == last), so the solid is watertight."""
-    mesh = creation.revolve(np.asarray(profile_rz, np.float64), sections=sections)
+    mesh = trimesh.creation.revolve(np.asarray(profile_rz, np.float64), sections=sections)
     if transform is not None:
         mesh.apply_transform(transform)
     return mesh
@@ -52,14 +52,14 @@ def lathe_between(p0, p1, profile_rt, sections: int = 32) -> trimesh.Trimesh:
 
 def cylinder_between(p0, p1, radius: float, sections: int = 24) -> trimesh.Trimesh:
     """Closed cylinder of `radius` from p0 to p1."""
-    return creation.cylinder(radius=radius, segment=np.array([p0, p1], np.float64), sections=sections)
+    return trimesh.creation.cylinder(radius=radius, segment=np.array([p0, p1], np.float64), sections=sections)
 
 
 def box(extents, center=(0.0, 0.0, 0.0), transform: np.ndarray | None = None) -> trimesh.Trimesh:
     """Axis-aligned box of `extents` at `center`, then `transform`."""
     T = np.eye(4)
     T[:3, 3] = center
-    mesh = creation.box(extents=np.asarray(extents, np.float64), transform=T)
+    mesh = trimesh.creation.box(extents=np.asarray(extents, np.float64), transform=T)
     if transform is not None:
         mesh.apply_transform(transform)
     return mesh

@@ -6,8 +6,8 @@ so a scene can pose the tool's feature frame against it.
 from __future__ import annotations
 
 import numpy as np
-import trimesh
-from trimesh import creation
+from tasks.lazy import lazy_import
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 from tasks.shapes_prims import Parts, box, frame, lathe
 
@@ -85,7 +85,7 @@ def screw(p: dict[str, float], parts: Parts) -> None:
 def bread(p: dict[str, float], parts: Parts) -> None:
     """Loaf along x standing on a flat bottom at z = 0, domed crust on top."""
     L, W, H = p["length"], p["width"], p["height"]
-    mesh = creation.capsule(height=1.0, radius=0.5, count=[24, 24])
+    mesh = trimesh.creation.capsule(height=1.0, radius=0.5, count=[24, 24])
     v = mesh.vertices.copy()
     v = v[:, [2, 1, 0]]                                        # capsule axis onto x
     v *= [L / 2.0, W, 1.6 * H]

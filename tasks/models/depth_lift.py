@@ -11,10 +11,11 @@ from typing import Literal
 
 import cv2
 import numpy as np
-import open3d as o3d
-import trimesh
+from tasks.lazy import lazy_import
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
+trimesh = lazy_import("trimesh")    # loaded on first use
 from pydantic import BaseModel, ConfigDict, Field
-from scipy.spatial import cKDTree
+spatial = lazy_import("scipy.spatial")     # loaded on first use
 
 from flows.errors import PipelineError
 from tasks.artifacts import Masks, Mesh, Scores, TwinFeature, TwinSet, TwinView
@@ -73,7 +74,7 @@ class DepthLift:
         v, f = trimesh.remesh.subdivide_to_size(tv, tf, max_edge=s.max_edge_m, max_iter=12)
         v_tool = v @ scene2tool[:3, :3].T + scene2tool[:3, 3]
         pts_tool = pts @ scene2tool[:3, :3].T + scene2tool[:3, 3]
-        near, _ = cKDTree(pts_tool).query(v_tool, k=1, distance_upper_bound=s.label_radius_m)
+        near, _ = spatial.cKDTree(pts_tool).query(v_tool, k=1, distance_upper_bound=s.label_radius_m)
         labels = np.isfinite(near).astype(np.int64)
         return TwinFeature(Mesh(v_tool, np.asarray(f, np.int64), labels), pts_tool, scores.feature_type, i, s.kind)
 

@@ -11,8 +11,9 @@ import difflib
 from typing import Literal
 
 import numpy as np
-import open3d as o3d
-import trimesh
+from tasks.lazy import lazy_import
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
+trimesh = lazy_import("trimesh")    # loaded on first use
 from pydantic import BaseModel, ConfigDict, Field
 
 from flows.errors import ConfigError

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
-import trimesh
-from trimesh import creation
+from tasks.lazy import lazy_import
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 from tasks.shapes import PartedMesh
 from tasks.shapes_prims import frame, tube
@@ -20,7 +20,7 @@ from tasks.shapes_prims import frame, tube
 Placement = tuple[np.ndarray, np.ndarray]          # (target2scene, feature2scene), both (4, 4)
 # What flows from one object to the other where they do not touch (water, coffee, salt): named part meshes
 # made from the posed tool, the posed target and feature2scene.
-Medium = Callable[[PartedMesh, PartedMesh, np.ndarray], list[tuple[str, trimesh.Trimesh]]]
+Medium = Callable[[PartedMesh, PartedMesh, np.ndarray], list[tuple[str, "trimesh.Trimesh"]]]
 
 
 @dataclass(frozen=True)
@@ -152,7 +152,7 @@ def _salt_onto_plate(tool_s, target_s, feature2scene):
         spread = 1.0 + 8.0 * fall
         p = o + 0.003 * n + spread * rad * (np.cos(ang) * a + np.sin(ang) * b) - np.array([0, 0, fall])
         p[2] = max(p[2], top + 0.001)
-        g = creation.icosphere(subdivisions=1, radius=0.0009)
+        g = trimesh.creation.icosphere(subdivisions=1, radius=0.0009)
         g.apply_translation(p)
         grains.append(("salt", g))
     return grains
