@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hidden", type=int, default=None, help="views drawn anywhere, per feature (default method)")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--failures", action="store_true", help="list the default method's failed cases")
     args = ap.parse_args(argv)
     n_var = args.variants or (8 if args.quick else 30)
     n_real = args.real_poses or (3 if args.quick else 8)
@@ -65,6 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     for (case, method), r in zip(jobs, results):
         rows.setdefault((case[4], method), []).append((case, r))
     _table(rows, methods, cases)
+    if args.failures:
+        for case, r in rows.get(("seen", "default"), []):
+            if not r["ok"]:
+                print(f"  failed: {case} pos {r['pos'] * 1000:.1f} mm, axis {r['ang']:.1f} deg {r['error']}")
     hidden_summary = _hidden_table(rows.get(("any", "default"), []))
     seconds_50k, points_50k = _time_50k() if "default" in methods else (float("nan"), 0)
     print(f"\nregister + frame on {points_50k:.0f}-point captures (median over categories, one process): "
@@ -140,11 +145,12 @@ def real_mesh_truth(name: str, key: str):
         cx, cy, _ = _circle(rim[:, :2])             # the axis; the footprint's centre lies under it
         r = float(np.percentile(np.hypot(foot[:, 0] - cx, foot[:, 1] - cy), 98))
         return mesh, _frame([cx, cy, v[:, 2].min()], [0, 0, -1.0], [1.0, 0, 0]), 2 * r, "plane"
-    # salt shaker: one shaker standing on z = 0, its cap's slightly domed top facing +z
+    # salt shaker: one shaker standing on z = 0, its cap's slightly domed top facing +z; the plane
+    # touches the dome's apex, as the other real features' planes touch their outermost points
     top = v[v[:, 2] > v[:, 2].max() - 0.004]
     c = 0.5 * (v[:, :2].max(0) + v[:, :2].min(0))
     extent = float(2 * np.percentile(np.hypot(top[:, 0] - c[0], top[:, 1] - c[1]), 95))
-    return mesh, _frame([c[0], c[1], float(np.median(top[:, 2]))], [0, 0, 1.0], [1.0, 0, 0]), extent, "plane"
+    return mesh, _frame([c[0], c[1], v[:, 2].max()], [0, 0, 1.0], [1.0, 0, 0]), extent, "plane"
 
 
 def _run(job):

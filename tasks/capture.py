@@ -168,7 +168,7 @@ def make_demo_capture(category: str, feature_key: str, seed: int, cfg: CaptureCo
     if category not in shapes.TOOL_CATEGORIES:
         raise ConfigError(f"capture: unknown category {category!r}; expected one of {', '.join(shapes.TOOL_CATEGORIES)}")
     rng = np.random.default_rng(seed)
-    obj = shapes.make_object(category, shapes.sample_params(category, rng, scale_range=(0.85, 1.2), variation=1.0))
+    obj = shapes.make_object(category, shapes.sample_params(category, rng, scale_range=(0.85, 1.2), variation=0.2))
     if feature_key not in obj.features:
         raise ConfigError(f"capture: {category} has no feature {feature_key!r}; expected one of {', '.join(obj.features)}")
     gt = obj.features[feature_key]

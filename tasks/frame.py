@@ -94,15 +94,33 @@ def _plane(pts, nrm, prior, cfg):
     y = np.cross(z, x)
     # the patch's footprint: the face itself when it is well seen, else every labelled point (a thin
     # rim's top is a few noisy normals, its walls project onto the same ring)
-    foot = inl if len(inl) >= max(cfg.min_points, 0.3 * len(pts)) else pts
+    foot = cand if len(cand) >= max(cfg.min_points, 0.3 * len(pts)) else pts
     rel = foot - c
     u, v = rel @ x, rel @ y
     lo_u, hi_u = np.percentile(u, [1, 99])
     lo_v, hi_v = np.percentile(v, [1, 99])
+    extent = float(max(hi_u - lo_u, hi_v - lo_v))
     origin = c + x * 0.5 * (lo_u + hi_u) + y * 0.5 * (lo_v + hi_v)
-    origin = origin + z * float(np.median((inl - origin) @ z))
+    # the plane that touches the object at its outermost layer (a mug's foot ring round a recessed
+    # bottom, a crowned striking face): the outer layer's plane when it spans the patch, its offset always
+    d = (cand - c) @ z
+    outer = cand[d > np.percentile(d, 97) - 1.5 * cfg.plane_inlier_m]
+    if len(outer) >= cfg.min_points:
+        ou, ov = (outer - c) @ x, (outer - c) @ y
+        if max(np.ptp(ou), np.ptp(ov)) > 0.6 * extent:
+            oc = outer.mean(0)
+            n = np.linalg.eigh(np.cov((outer - oc).T))[1][:, 0]
+            n = n if n @ z >= 0 else -n
+            if _angle(n, z) < 0.5 * cfg.max_refit_deg:
+                z = n
+                x = _orthogonal(x, z)
+                y = np.cross(z, x)
+        layer = float(np.median((outer - origin) @ z))
+    else:
+        layer = float(np.median((inl - origin) @ z))
+    origin = origin + z * layer
     residual = float(np.sqrt(np.mean(((inl - origin) @ z) ** 2)))
-    return _matrix(x, z, origin), residual, agree, len(inl), float(max(hi_u - lo_u, hi_v - lo_v))
+    return _matrix(x, z, origin), residual, agree, len(inl), extent
 
 
 def _edge(pts, every, prior, extent, cfg):
@@ -113,7 +131,7 @@ def _edge(pts, every, prior, extent, cfg):
     y0 = np.cross(z0, x0)
     rel = every - o0
     tau, zeta, eta = rel @ x0, rel @ z0, rel @ y0
-    half = 0.75 * max(extent, 0.02)
+    half = max(extent, 0.02)             # the real edge may be much longer than the twin's
     near = (np.abs(eta) < cfg.edge_band_m) & (np.abs(tau) < half) & (np.abs(zeta) < cfg.edge_depth_m)
     if near.sum() < cfg.min_points:
         return prior, 0.0, 0.5, int(near.sum()), float(extent)

@@ -1,0 +1,153 @@
+"""Frame fitting on labelled real points: plane, edge and vertex conventions, refits that beat the prior, errors,
+and the picture of a frame."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flows.errors import ConfigError, PipelineError
+from tasks.artifacts import PointCloud
+from tasks.frame import FrameConfig, fit_frame
+from tasks.frame_picture import frame_picture
+from tasks.register import Registration
+
+
+def _frame(origin, z, x) -> np.ndarray:
+    z = np.asarray(z, float) / np.linalg.norm(z)
+    x = np.asarray(x, float) - z * (np.asarray(x, float) @ z)
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
+    return T
+
+
+def _rot(axis, deg) -> np.ndarray:
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    t = np.radians(deg)
+    return np.eye(3) + np.sin(t) * K + (1 - np.cos(t)) * K @ K
+
+
+def _registration(points, normals, labels, prior, extent=0.04, fitness=0.9) -> Registration:
+    cloud = PointCloud(np.asarray(points, float), None if normals is None else np.asarray(normals, float),
+                       None, np.asarray(labels, np.int32))
+    return Registration({"feature2cloud_prior": prior, "feature_twin2cloud": np.eye(4), "twin2cloud": np.eye(4),
+                         "cloud2twin": np.eye(4)}, fitness, 0.001, cloud, "plane", extent, "default", ())
+
+
+def _disk(T, radius, n, rng, noise=0.0005):
+    r, a = radius * np.sqrt(rng.random(n)), rng.uniform(0, 2 * np.pi, n)
+    local = np.stack([r * np.cos(a), r * np.sin(a), rng.normal(0, noise, n)], 1)
+    return local @ T[:3, :3].T + T[:3, 3], np.tile(T[:3, 2], (n, 1))
+
+
+def _angle(a, b) -> float:
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1, 1))))
+
+
+def test_plane_refit_recovers_normal_and_centre_from_a_prior_off_by_8_deg_and_4_mm():
+    rng = np.random.default_rng(0)
+    truth = _frame([0.02, -0.01, 0.5], [0.2, -0.3, -1.0], [1, 0, 0])
+    face, face_n = _disk(truth, 0.02, 800, rng)
+    side = rng.normal(0, 1, (300, 3)) * [0.02, 0.02, 0.0]           # a rim wall behind the face, labelled too
+    side = side / np.linalg.norm(side, axis=1, keepdims=True) * 0.02 - [0, 0, 0.004] * rng.random((300, 1))
+    side_w = side @ truth[:3, :3].T + truth[:3, 3]
+    side_n = (side * [1, 1, 0]) @ truth[:3, :3].T
+    side_n /= np.linalg.norm(side_n, axis=1, keepdims=True)
+    other = rng.uniform(-0.05, 0.05, (500, 3)) + [0, 0, 0.55]
+    prior = truth.copy()
+    prior[:3, :3] = _rot([1, 1, 0], 8.0) @ truth[:3, :3]
+    prior[:3, 3] += [0.003, -0.002, 0.002]
+    pts = np.concatenate([face, side_w, other])
+    nrm = np.concatenate([face_n, side_n, np.tile([0, 0, -1.0], (500, 1))])
+    labels = np.r_[np.ones(1100), np.zeros(500)]
+    frame = fit_frame(_registration(pts, nrm, labels, prior), "plane", FrameConfig())
+    assert _angle(frame.z_axis, truth[:3, 2]) < 1.0
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.0015
+    assert 0.5 < frame.confidence <= 1.0
+    R = frame.matrix()[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+    assert np.linalg.det(R) > 0.999
+
+
+def test_plane_origin_sits_on_the_outermost_layer_of_a_recessed_bottom():
+    rng = np.random.default_rng(1)
+    truth = _frame([0.0, 0.0, 0.4], [0, 0, -1.0], [1, 0, 0])       # a mug bottom facing the sensor
+    ring_r = np.sqrt(rng.uniform(0.025 ** 2, 0.035 ** 2, 500))
+    a = rng.uniform(0, 2 * np.pi, 500)
+    ring = np.stack([ring_r * np.cos(a), ring_r * np.sin(a), rng.normal(0, 0.0005, 500)], 1)
+    inner_r = 0.025 * np.sqrt(rng.random(700))
+    b = rng.uniform(0, 2 * np.pi, 700)
+    recess = np.stack([inner_r * np.cos(b), inner_r * np.sin(b), -0.005 + rng.normal(0, 0.0005, 700)], 1)
+    local = np.concatenate([ring, recess])
+    pts = local @ truth[:3, :3].T + truth[:3, 3]
+    nrm = np.tile(truth[:3, 2], (len(pts), 1))
+    frame = fit_frame(_registration(pts, nrm, np.ones(len(pts)), truth), "plane", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.0012
+    assert _angle(frame.z_axis, truth[:3, 2]) < 1.0
+
+
+def test_edge_refit_finds_the_midpoint_of_a_blade_longer_than_the_twin_said():
+    rng = np.random.default_rng(2)
+    truth = _frame([0.0, 0.0, 0.5], [0, 1.0, 0], [1.0, 0, 0])       # edge along x, z from spine to edge
+    n = 3000
+    x = rng.uniform(-0.06, 0.06, n)
+    h = rng.uniform(0.0, 0.03, n)                                   # blade height above the edge
+    local = np.stack([x, -h, rng.normal(0, 0.0004, n)], 1)          # y_local = -h: spine at -z of the frame
+    pts = local @ np.stack([truth[:3, 0], truth[:3, 2], -truth[:3, 1]], 1).T + truth[:3, 3]
+    labels = (h < 0.006).astype(int) & (np.abs(x) < 0.04)           # the twin's shorter edge strip
+    prior = truth.copy()
+    prior[:3, 3] += truth[:3, 0] * 0.012 + truth[:3, 2] * 0.002
+    frame = fit_frame(_registration(pts, None, labels, prior, extent=0.08), "edge", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.003
+    assert _angle(frame.x_axis, truth[:3, 0]) < 2.0
+    assert abs(frame.extent_m - 0.12) < 0.01
+
+
+def test_vertex_refit_slides_along_the_axis_to_the_real_tip():
+    rng = np.random.default_rng(3)
+    truth = _frame([0.01, 0.02, 0.45], [1.0, 0.2, 0.1], [0, 1.0, 0])
+    t = rng.uniform(-0.1, 0.0, 2000)
+    a = rng.uniform(0, np.pi, 2000)                                  # the half of a 3 mm shaft the sensor sees
+    local = np.stack([0.003 * np.cos(a), 0.003 * np.sin(a), t], 1)
+    pts = local @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.0003, (2000, 3))
+    labels = (t > -0.01).astype(int)
+    prior = truth.copy()
+    prior[:3, 3] -= truth[:3, 2] * 0.008                             # the twin's shaft was shorter
+    frame = fit_frame(_registration(pts, None, labels, prior, extent=0.0), "vertex", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.0015
+    assert _angle(frame.z_axis, truth[:3, 2]) < 0.5
+
+
+def test_too_few_labelled_points_gives_the_prior_with_low_confidence():
+    prior = _frame([0, 0, 0.5], [0, 0, -1.0], [1, 0, 0])
+    pts = np.random.default_rng(4).uniform(-0.05, 0.05, (200, 3)) + [0, 0, 0.5]
+    frame = fit_frame(_registration(pts, None, np.zeros(200), prior), "plane", FrameConfig())
+    np.testing.assert_allclose(frame.matrix(), prior, atol=1e-12)
+    assert frame.confidence == 0.0 and frame.n_points == 0
+
+
+def test_errors_name_the_bad_value():
+    prior = _frame([0, 0, 0.5], [0, 0, -1.0], [1, 0, 0])
+    reg = _registration(np.zeros((3, 3)) + [0, 0, 0.5], None, np.ones(3), prior)
+    with pytest.raises(ConfigError, match="'corner'"):
+        fit_frame(reg, "corner", FrameConfig())
+    bare = Registration({"twin2cloud": np.eye(4)}, 0.9, 0.001, reg.labelled_cloud, "plane", 0.04, "default", ())
+    with pytest.raises(PipelineError, match="feature2cloud_prior"):
+        fit_frame(bare, "plane", FrameConfig())
+
+
+def test_picture_shows_both_views_with_feature_points_and_is_deterministic():
+    rng = np.random.default_rng(5)
+    truth = _frame([0.0, 0.0, 0.5], [0, 0, -1.0], [1, 0, 0])
+    face, face_n = _disk(truth, 0.02, 500, rng)
+    body = rng.uniform(-0.04, 0.04, (2000, 3)) * [1, 1, 0.2] + [0, 0, 0.52]
+    pts = np.concatenate([face, body])
+    nrm = np.concatenate([face_n, np.tile([0, 0, -1.0], (2000, 1))])
+    reg = _registration(pts, nrm, np.r_[np.ones(500), np.zeros(2000)], truth)
+    frame = fit_frame(reg, "plane", FrameConfig())
+    a, b = frame_picture(reg, frame), frame_picture(reg, frame)
+    assert a.rgb.shape == (520, 960, 3) and a.rgb.dtype == np.uint8
+    assert a.parts() == b.parts()
+    orange = (a.rgb[..., 0] > 150) & (a.rgb[..., 1] > 50) & (a.rgb[..., 1] < 130) & (a.rgb[..., 2] < 60)
+    assert orange[:, :480].sum() > 200 and orange[:, 480:].sum() > 20

@@ -1,0 +1,139 @@
+"""register: recover a known pose and scale from a partial capture, carry the feature onto a variant, keep the
+byte form deterministic, honour the sensor pose, and refuse bad clouds with the value named."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flows.errors import PipelineError
+from tasks import shapes
+from tasks.artifacts import ARTIFACT_TYPES, PointCloud
+from tasks.capture import CaptureConfig, feature_samples, look_at_object2camera, simulate_capture, twin_feature_from_shape
+from tasks.frame import FrameConfig, fit_frame
+from tasks.register import Registration, RegisterConfig, register
+
+CAPTURE = CaptureConfig(resolution_px=(480, 360))
+
+
+def _scaled(category, s):
+    return shapes.make_object(category, {**shapes.canonical_params(category), "scale": s})
+
+
+def _capture(obj, key, seed):
+    rng = np.random.default_rng(seed)
+    gt = obj.features[key]
+    o2c = look_at_object2camera(obj, gt.feature2object, rng, CAPTURE,
+                                feature_points=feature_samples(gt.feature2object, gt.extent_m, gt.feature_type))
+    return simulate_capture(obj, o2c, CAPTURE.model_copy(update={"seed": seed})), o2c
+
+
+@pytest.fixture(scope="module")
+def mug_case():
+    canon = shapes.make_object("mug")
+    twin = twin_feature_from_shape(canon, "opening")
+    cloud, o2c = _capture(_scaled("mug", 1.15), "opening", 11)
+    return twin, cloud, o2c, register(twin, cloud, RegisterConfig())
+
+
+def test_known_pose_and_scale_are_recovered(mug_case):
+    _, _, o2c, reg = mug_case
+    T = reg.transforms["twin2cloud"]
+    s = np.cbrt(np.linalg.det(T[:3, :3]))
+    assert abs(s - 1.15) < 0.03
+    R = T[:3, :3] / s
+    angle = np.degrees(np.arccos(np.clip((np.trace(R.T @ o2c[:3, :3]) - 1) / 2, -1, 1)))
+    assert angle < 3.0
+    probe = np.array([0.0, 0.0, 0.05, 1.0])                                # a point on the twin's axis
+    assert np.linalg.norm(T @ (probe * [1.15, 1.15, 1.15, 1]) - T @ probe) > 0   # sanity: T is not the identity
+    assert np.linalg.norm((T @ probe)[:3] - (o2c @ (probe * [1.15, 1.15, 1.15, 1]))[:3]) < 0.004
+    np.testing.assert_allclose(reg.transforms["cloud2twin"] @ T, np.eye(4), atol=1e-9)
+    assert reg.fitness > 0.8 and reg.inlier_rmse_m < 0.003
+    steps = [d["step"] for d in reg.diagnostics]
+    assert steps[:2] == ["prepare_cloud", "prepare_twin"] and "transfer_labels" in steps
+
+
+def test_labelled_cloud_marks_the_rim_and_the_frame_sits_on_it(mug_case):
+    _, cloud, o2c, reg = mug_case
+    lc = reg.labelled_cloud
+    assert lc.labels is not None and set(np.unique(lc.labels)) <= {0, 1} and lc.labels.sum() > 50
+    assert lc.normals is not None and len(lc.points) <= len(cloud.points)
+    gt = o2c @ _scaled("mug", 1.15).features["opening"].feature2object
+    rim = lc.points[lc.labels == 1]
+    assert np.abs((rim - gt[:3, 3]) @ gt[:3, 2]).max() < 0.02           # labels on the rim band (10 mm tall)
+    frame = fit_frame(reg, "plane", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - gt[:3, 3]) < 0.004
+    assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 3.0
+
+
+def test_byte_form_round_trips_and_repeats(mug_case):
+    twin, cloud, _, reg = mug_case
+    parts = reg.parts()
+    back = Registration.from_parts(parts)
+    assert back.parts() == parts
+    assert ARTIFACT_TYPES["registration"] is Registration
+    assert register(twin, cloud, RegisterConfig()).parts() == parts
+
+
+def test_a_variant_hammer_gets_its_striking_face():
+    canon = shapes.make_object("hammer")
+    twin = twin_feature_from_shape(canon, "striking_face")
+    variant = shapes.make_object("hammer", shapes.sample_params("hammer", np.random.default_rng(5), (0.8, 1.2), 0.2))
+    cloud, o2c = _capture(variant, "striking_face", 5)
+    frame = fit_frame(register(twin, cloud, RegisterConfig()), "plane", FrameConfig())
+    gt = o2c @ variant.features["striking_face"].feature2object
+    assert np.linalg.norm(np.array(frame.origin) - gt[:3, 3]) < 0.005
+    assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 5.0
+
+
+def test_sensor_pose_gives_results_in_the_cloud_coordinates(mug_case):
+    twin, cloud, _, reg = mug_case
+    a = np.radians(30)
+    sensor2world = np.array([[np.cos(a), -np.sin(a), 0, 0.2], [np.sin(a), np.cos(a), 0, -0.1], [0, 0, 1, 0.7], [0, 0, 0, 1]])
+    world = PointCloud(cloud.points @ sensor2world[:3, :3].T + sensor2world[:3, 3])
+    cfg = RegisterConfig(sensor2cloud=tuple(tuple(r) for r in sensor2world))
+    moved = register(twin, world, cfg)
+    np.testing.assert_allclose(moved.transforms["twin2cloud"], sensor2world @ reg.transforms["twin2cloud"], atol=2e-3)
+
+
+def test_bad_clouds_and_weak_fits_are_refused_with_the_value_named(mug_case):
+    twin = mug_case[0]
+    rng = np.random.default_rng(0)
+    with pytest.raises(PipelineError, match="has 50 finite points, fewer than min_points 200"):
+        register(twin, PointCloud(rng.uniform(-0.05, 0.05, (50, 3)) + [0, 0, 0.5]), RegisterConfig())
+    grid = np.stack(np.meshgrid(np.linspace(-0.05, 0.05, 30), np.linspace(-0.05, 0.05, 30)), -1).reshape(-1, 2)
+    flat = np.column_stack([grid, np.full(len(grid), 0.5)])
+    with pytest.raises(PipelineError, match="flat"):
+        register(twin, PointCloud(flat), RegisterConfig())
+    cloud = mug_case[1].points
+    blob = rng.normal(0.0, 0.008, (len(cloud) // 4, 3)) + cloud.mean(0) + [0.15, 0.0, 0.0]   # clutter the twin cannot explain
+    with pytest.raises(PipelineError, match=r"fitness 0\.[0-8]\d < min_fitness 0\.90"):
+        register(twin, PointCloud(np.concatenate([cloud, blob])), RegisterConfig(min_fitness=0.9))
+
+
+def test_baseline_methods_run_and_say_which_they_are(mug_case):
+    twin, cloud, _, _ = mug_case
+    reg = register(twin, cloud, RegisterConfig(method="icp", min_fitness=0.0))   # plain ICP often fails here
+    assert reg.method == "icp" and reg.transforms["twin2cloud"].shape == (4, 4)
+
+
+def test_real_hammer_scan_against_the_procedural_twin():
+    real = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real" / "hammer_rawscan.ply"
+    if not real.is_file():
+        pytest.skip("the real meshes of ../shared are not here")
+    import trimesh
+    mesh = trimesh.load(real, process=False)
+    v = np.asarray(mesh.vertices)
+    face = v[v[:, 0] < v[:, 0].min() + 0.0015]
+    centre = np.array([v[:, 0].min(), np.ptp(face[:, 1]) / 2 + face[:, 1].min(), np.ptp(face[:, 2]) / 2 + face[:, 2].min()])
+    f2o = np.eye(4)                                     # the striking face: the head's -x end, z outward
+    f2o[:3, 2], f2o[:3, 0], f2o[:3, 1], f2o[:3, 3] = [-1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0], centre
+    rng = np.random.default_rng(2)
+    o2c = look_at_object2camera(mesh, f2o, rng, CAPTURE, feature_points=feature_samples(f2o, 0.025, "plane"))
+    cloud = simulate_capture(mesh, o2c, CAPTURE)
+    twin = twin_feature_from_shape(shapes.make_object("hammer"), "striking_face")
+    frame = fit_frame(register(twin, cloud, RegisterConfig()), "plane", FrameConfig())
+    gt = o2c @ f2o
+    assert np.linalg.norm(np.array(frame.origin) - gt[:3, 3]) < 0.005
+    assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 6.0
