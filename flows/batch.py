@@ -107,13 +107,23 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
     if json_out:
         print(json.dumps({"flow": "batch", "runs": results, "failed": len(failed)}, indent=1))
     else:
-        print(f"\n{'#':>3}  {'status':<7} {'ran':>3} {'hit':>3} {'seconds':>8}  run", file=out)
+        print(f"\n{'#':>3}  {'status':<7} {'ran':>3} {'hit':>3} {'seconds':>8}  {'result':<34} run", file=out)
         for i, r in enumerate(results, 1):
-            print(f"{i:>3}  {r['status']:<7} {r['ran']:>3} {r['cached']:>3} {r['seconds']:>8.2f}  {r['label']}", file=out)
+            print(f"{i:>3}  {r['status']:<7} {r['ran']:>3} {r['cached']:>3} {r['seconds']:>8.2f}  "
+                  f"{_result(r):<34} {r['label']}", file=out)
             if r["error"]:
                 print(f"{'':>5}why: {r['error']}", file=out)
         print(f"{len(results) - len(failed)} of {len(results)} runs ok", file=out)
     return 1 if failed else 0
+
+
+def _result(row: dict) -> str:
+    if "frame" in row:
+        f = row["frame"]
+        return f"{f['feature_type']} at [{', '.join(f'{v:+.3f}' for v in f['origin'])}] c={f['confidence']:.2f}"
+    if "quadrant" in row:
+        return row["quadrant"]
+    return "-"
 
 
 def _first_loadable(items: list[Item]):
