@@ -22,7 +22,7 @@ from tasks import register as register_mod
 from tasks import score as score_mod
 from tasks import segment as segment_mod
 from tasks import twin as twin_mod
-from tasks.artifacts import (Detections, FeatureFrame, Masks, ModelLog, Picture, Pictures, PointCloud, Scores,
+from tasks.artifacts import (Detections, FeatureFrame, Masks, ModelLog, Picture, Pictures, Scores,
                              TaskSpec, TwinFeature, TwinSet)
 
 SHAPES = ("tasks.shapes", "tasks.shapes_prims", "tasks.shapes_tools", "tasks.shapes_targets")

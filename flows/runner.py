@@ -14,7 +14,7 @@ from typing import Any, Callable, Optional
 
 from pydantic import BaseModel
 
-from flows.errors import ConfigError, PipelineError, StoreError, TwinframeError
+from flows.errors import ConfigError, PipelineError, TwinframeError
 from flows.stages import KeyParts, Stage, StageFailed, explain_change, flat_settings
 from flows.store import ArtifactStore
 

@@ -68,19 +68,8 @@ class Sam2Segmenter:
         return file_fingerprint(settings.checkpoint)
 
     def segment(self, twins: TwinSet, detections: Detections) -> Masks:
-        boxes = {b.view: b for b in detections.boxes}
-        masks: list[Optional[np.ndarray]] = []
-        reasons: list[str] = []
-        for i, view in enumerate(twins.views):
-            b = boxes.get(i)
-            if b is None or b.box_xyxy is None:
-                masks.append(None)
-                reasons.append(f"no box for view {i}: {b.reason if b else 'the detector returned none'}")
-                continue
-            mask, reason = self._one(view.rgb, b.box_xyxy)
-            masks.append(mask)
-            reasons.append(reason)
-        return Masks(tuple(masks), tuple(reasons), self.settings.kind)
+        from tasks.segment import segment_each_box
+        return segment_each_box(twins, detections, self._one, self.settings.kind)
 
     def _one(self, rgb: np.ndarray, box) -> tuple[Optional[np.ndarray], str]:
         s = self.settings
