@@ -69,7 +69,7 @@ def test_no_capture_is_a_config_error_before_anything_runs(store, tmp_path):
 
 def test_config_copied_elsewhere_finds_its_capture_relative_to_itself(store, tmp_path):
     (tmp_path / "data").mkdir()
-    shutil.copy(REPO / "configs" / "data" / "hammer_capture.ply", tmp_path / "data")
+    shutil.copy(REPO / "configs" / "data" / "hammer_nail_capture.ply", tmp_path / "data")
     shutil.copy(DEMO, tmp_path / "demo.yaml")
     loaded = api.load(tmp_path / "demo.yaml")
-    assert loaded.cfg.real_object.point_cloud == (tmp_path / "data" / "hammer_capture.ply").resolve()
+    assert loaded.cfg.real_object.point_cloud == (tmp_path / "data" / "hammer_nail_capture.ply").resolve()
