@@ -10,7 +10,8 @@ import math
 from typing import Any
 
 import numpy as np
-import open3d as o3d
+from tasks.lazy import lazy_import
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 from pydantic import BaseModel, ConfigDict, Field
 
 from flows.errors import ConfigError, PipelineError

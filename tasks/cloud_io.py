@@ -4,7 +4,8 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
-import open3d as o3d
+from tasks.lazy import lazy_import
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 from flows.errors import ConfigError
 from tasks.artifacts import PointCloud

@@ -5,7 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import open3d as o3d
+from tasks.lazy import lazy_import
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 from sklearn.cluster import KMeans
 
 from tasks.register_align import Poses
