@@ -23,13 +23,14 @@ class FrameConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     plane_inlier_m: float = Field(0.002, gt=0.0)          # robust plane fit: residual scale floor
     normal_agreement_deg: float = Field(40.0, gt=0.0, le=90.0)  # labelled points facing farther from z are not the face
-    max_refit_deg: float = Field(25.0, gt=0.0, le=90.0)   # a refit turning z farther from the prior is not trusted
+    max_refit_deg: float = Field(15.0, gt=0.0, le=90.0)   # a refit turning z farther from the prior is not trusted
     min_points: int = Field(12, ge=3)                     # fewer labelled points: the frame is the prior's
+    seen_share: float = Field(0.8, ge=0.0, le=1.0)        # plane: a patch seen over less of its span keeps the prior's centre
     edge_band_m: float = Field(0.004, gt=0.0)             # edge: real points this close to the blade's plane count
     edge_depth_m: float = Field(0.024, gt=0.0)            # edge: ... and this close to the prior's line along z
     edge_step_m: float = Field(0.004, gt=0.0)             # edge: the profile stepping back this much ends the edge
     vertex_radius_m: float = Field(0.005, gt=0.0)         # vertex: real points this close to the prior's axis count
-    vertex_window_m: float = Field(0.04, gt=0.0)          # vertex: ... and this far along it either way
+    vertex_window_m: float = Field(0.06, gt=0.0)          # vertex: ... and this far along it either way
     refit: bool = True                                    # False: report the registration's prior frame
 
 
@@ -61,7 +62,7 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         support = min(1.0, len(pts) / max(cfg.min_points, 1))
         return _frame(prior, feature_type, 0.5 * fit_quality * support, len(pts), 0.0, extent)
     if feature_type == "plane":
-        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, cfg)
+        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, getattr(reg, "patch_seen_share", (1.0, 1.0)), cfg)
         extent = extent_fit or extent
     elif feature_type == "edge":
         T, residual, agree, n_used, extent_fit = _edge(pts, every, prior, extent, cfg)
@@ -74,7 +75,7 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     return _frame(T, feature_type, confidence, n_used, residual, extent)
 
 
-def _plane(pts, nrm, prior, cfg):
+def _plane(pts, nrm, prior, seen_share, cfg):
     z0, o0 = prior[:3, 2], prior[:3, 3]
     cand = pts
     if nrm is not None:
@@ -82,6 +83,9 @@ def _plane(pts, nrm, prior, cfg):
         if facing.sum() >= cfg.min_points:
             cand = pts[facing]
     z, c, w = _robust_plane(cand, z0, o0, cfg.plane_inlier_m)
+    spread = np.sort(np.linalg.eigvalsh(np.cov((cand - cand.mean(0)).T)))
+    if spread[1] < 0.05 * spread[2]:          # a sliver (an arc of a thin rim) cannot tilt the plane
+        z = z0
     angle = _angle(z, z0)
     agree = max(0.0, 1.0 - angle / (2.0 * cfg.max_refit_deg))
     if angle > cfg.max_refit_deg:
@@ -100,7 +104,11 @@ def _plane(pts, nrm, prior, cfg):
     lo_u, hi_u = np.percentile(u, [1, 99])
     lo_v, hi_v = np.percentile(v, [1, 99])
     extent = float(max(hi_u - lo_u, hi_v - lo_v))
-    origin = c + x * 0.5 * (lo_u + hi_u) + y * 0.5 * (lo_v + hi_v)
+    # where the twin says the sensor sees only part of the patch along an axis (a bottom seen from the
+    # side), the middle of the seen points is biased: the registration's coordinate is kept along it
+    mid_u = 0.5 * (lo_u + hi_u) if seen_share[0] >= cfg.seen_share else float((o0 - c) @ x)
+    mid_v = 0.5 * (lo_v + hi_v) if seen_share[1] >= cfg.seen_share else float((o0 - c) @ y)
+    origin = c + x * mid_u + y * mid_v
     # the plane that touches the object at its outermost layer (a mug's foot ring round a recessed
     # bottom, a crowned striking face): the outer layer's plane when it spans the patch, its offset always
     d = (cand - c) @ z

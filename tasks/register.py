@@ -18,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from flows.errors import PipelineError
 from tasks import codec
 from tasks.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, register_type
-from tasks.register_align import Poses, Side, agreement, query
+from tasks.register_align import Poses, Side, agreement, camera_weights, query
 from tasks.register_default import align_default, local_radius
 from tasks.register_prep import PreparedCloud, check_cloud, prepare_cloud
 from tasks.register_twin import TwinSample, sample_twin, twin_feature_frame
@@ -59,11 +59,15 @@ class Registration(Artifact):
     feature_extent_m: float
     method: str
     diagnostics: tuple[dict[str, Any], ...] = field(default_factory=tuple)
+    feature_size_xy_m: tuple[float, float] = (0.0, 0.0)    # the twin's feature patch along the prior's x and y, scaled
+    patch_seen_share: tuple[float, float] = (1.0, 1.0)     # share of those spans the sensor sees under the pose
 
     def parts(self) -> dict[str, bytes]:
         meta = {"schema": self.schema_version, "method": self.method, "fitness": _round(self.fitness),
                 "inlier_rmse_m": _round(self.inlier_rmse_m), "feature_type": self.feature_type,
                 "feature_extent_m": _round(self.feature_extent_m),
+                "feature_size_xy_m": [_round(v) for v in self.feature_size_xy_m],
+                "patch_seen_share": [_round(v) for v in self.patch_seen_share],
                 "transforms": {k: _round(np.asarray(v, np.float64)).tolist() for k, v in sorted(self.transforms.items())},
                 "diagnostics": [_jsonable(d) for d in self.diagnostics]}
         return {"registration.json": codec.json_bytes(meta), "labelled_cloud.ply": self.labelled_cloud.ply()}
@@ -73,7 +77,8 @@ class Registration(Artifact):
         meta = codec.json_load(parts["registration.json"])
         return cls({k: np.asarray(v, np.float64) for k, v in meta["transforms"].items()}, meta["fitness"],
                    meta["inlier_rmse_m"], PointCloud.from_ply(parts["labelled_cloud.ply"]), meta["feature_type"],
-                   meta["feature_extent_m"], meta["method"], tuple(meta["diagnostics"]))
+                   meta["feature_extent_m"], meta["method"], tuple(meta["diagnostics"]),
+                   tuple(meta.get("feature_size_xy_m", (0.0, 0.0))), tuple(meta.get("patch_seen_share", (1.0, 1.0))))
 
 
 register_type(Registration)
@@ -124,8 +129,33 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     out_nrm = normals_cloud @ sensor2cloud[:3, :3].T
     transforms = {"twin2cloud": sensor2cloud @ T_global, "cloud2twin": np.linalg.inv(sensor2cloud @ T_global),
                   "feature_twin2cloud": sensor2cloud @ T_local, "feature2cloud_prior": sensor2cloud @ prior}
+    size_xy, seen_share = _patch_view(tw, feature2twin, local_pose)
     return Registration(transforms, fitness, rmse, PointCloud(out_pts, out_nrm, None, labels.astype(np.int32)),
-                        twin.feature_type, float(extent_twin * local_pose.s[0]), cfg.method, tuple(diag))
+                        twin.feature_type, float(extent_twin * local_pose.s[0]), cfg.method, tuple(diag), size_xy,
+                        seen_share)
+
+
+def _patch_view(tw: TwinSample, feature2twin: np.ndarray, pose: Poses) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The twin's feature patch facing the feature's z: its span along the frame's x and y (cloud metres), and
+    the share of each span that the part the sensor would see under `pose` covers."""
+    lab = tw.label == 1
+    face = lab & (tw.normals @ feature2twin[:3, 2] > np.cos(np.radians(30)))
+    sel = face if face.sum() >= 10 else lab
+    if sel.sum() < 3:
+        return (0.0, 0.0), (0.0, 0.0)
+    pts, nrm = tw.points[sel], tw.normals[sel]
+    rel = pts - feature2twin[:3, 3]
+    uv = np.stack([rel @ feature2twin[:3, 0], rel @ feature2twin[:3, 1]], 1)
+    seen = camera_weights(pose, tw.scene, pts, nrm)[0] > 0.3
+    lo, hi = np.percentile(uv, 1, axis=0), np.percentile(uv, 99, axis=0)
+    if seen.sum() >= 10:
+        vlo, vhi = np.percentile(uv[seen], 1, axis=0), np.percentile(uv[seen], 99, axis=0)
+    else:
+        vlo = vhi = np.zeros(2)
+    s = float(pose.s[0])
+    size = tuple(float(v) * s for v in hi - lo)
+    share = tuple(float(np.clip(v, 0.0, 1.0)) for v in (vhi - vlo) / np.maximum(hi - lo, 1e-9))
+    return size, share
 
 
 def transfer_labels(tw: TwinSample, global_pose: Poses, local_pose: Poses, prepared: PreparedCloud,

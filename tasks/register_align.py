@@ -103,18 +103,21 @@ def quick_scores(poses: Poses, view_of: np.ndarray, vis: np.ndarray, twin: Side,
 
 
 def soft_agreement(poses: Poses, twin: Side, scene, cloud: Side, sigma_m: float) -> np.ndarray:
-    """(H,) sharp two-sided score: mean Gaussian kernel of the real points' distances to the twin times
-    that of the distances of the twin points the sensor would see to the real cloud."""
+    """(H,) sharp two-sided score: fit^2 * cover, fit the mean Gaussian kernel of the real points' distances
+    to the twin, cover that of the distances to the cloud of the twin points the sensor would return,
+    weighted by how surely it would (the real object is another variant and the sensor drops grazing
+    returns, so an unexplained real point weighs more than an unmatched twin point)."""
     H = len(poses.s)
-    vis = camera_visible(poses, scene, twin.points, twin.normals)
+    w = camera_weights(poses, scene, twin.points, twin.normals)
+    vis = w > 0
     X = poses.s[:, None, None] * np.matmul(twin.points, poses.R.transpose(0, 2, 1)) + poses.t[:, None]
     d1 = np.full(vis.shape, np.inf)
     d1[vis], _ = query(cloud.tree, X[vis])
-    cover = np.exp(-0.5 * (d1 / sigma_m) ** 2).sum(1) / np.maximum(vis.sum(1), 1)
+    cover = (w * np.exp(-0.5 * (d1 / sigma_m) ** 2)).sum(1) / np.maximum(w.sum(1), 1e-9)
     Y = np.matmul(cloud.points[None] - poses.t[:, None], poses.R) / poses.s[:, None, None]
     d2, _ = query(twin.tree, Y.reshape(-1, 3))
     fit = np.exp(-0.5 * (d2.reshape(H, -1) * poses.s[:, None] / sigma_m) ** 2).mean(1)
-    return fit * cover
+    return fit * fit * cover
 
 
 def with_flips(poses: Poses, twin_points: np.ndarray) -> Poses:
@@ -158,12 +161,13 @@ def two_sided_icp(poses: Poses, twin: Side, scene, cloud: Side, sigmas: list[flo
     vis = None
     for it, sigma in enumerate(sigmas):
         if vis is None or it % visibility_every == 0:
-            vis = camera_visible(Poses(s, R, t), scene, twin.points, twin.normals)
+            vis_w = camera_weights(Poses(s, R, t), scene, twin.points, twin.normals)
+            vis = vis_w > 0
         X = s[:, None, None] * np.matmul(twin.points, R.transpose(0, 2, 1)) + t[:, None]          # (H, Nt, 3)
         d1 = np.full(vis.shape, np.inf)
         j1 = np.zeros(vis.shape, np.int64)
         d1[vis], j1[vis] = query(cloud.tree, X[vis])
-        A1, b1 = _normal_eqs(X, cloud.points[j1], cloud.normals[j1], pivot, vis * _gm(d1, sigma), point_weight)
+        A1, b1 = _normal_eqs(X, cloud.points[j1], cloud.normals[j1], pivot, vis_w * _gm(d1, sigma), point_weight)
         Y = np.matmul(cloud.points[None] - t[:, None], R) / s[:, None, None]   # twin frame
         d2, j2 = query(twin.tree, Y.reshape(-1, 3))
         j2 = j2.reshape(H, -1)
@@ -171,7 +175,7 @@ def two_sided_icp(poses: Poses, twin: Side, scene, cloud: Side, sigmas: list[flo
         Np = np.matmul(twin.normals[j2], R.transpose(0, 2, 1))
         w2 = _gm(d2.reshape(H, -1) * s[:, None], sigma)
         A2, b2 = _normal_eqs(Xp, np.broadcast_to(cloud.points, Xp.shape), Np, pivot, w2, point_weight)
-        n1 = np.maximum(vis.sum(1), 1.0)[:, None, None]
+        n1 = np.maximum(vis_w.sum(1), 1.0)[:, None, None]
         n2 = float(len(cloud.points))
         A = twin_weight * A1 / n1 + (1 - twin_weight) * A2 / n2
         b = twin_weight * b1 / n1[:, :, 0] + (1 - twin_weight) * b2 / n2
@@ -222,6 +226,21 @@ def camera_visible(poses: Poses, scene, points: np.ndarray, normals: np.ndarray,
     rays = np.concatenate([np.broadcast_to(cam[:, None], d.shape), d / dist[..., None]], -1).reshape(-1, 6)
     hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().reshape(H, N)
     return facing & (hit >= dist - tol_m / poses.s[:, None])
+
+
+def camera_weights(poses: Poses, scene, points: np.ndarray, normals: np.ndarray, tol_m: float = 0.0015,
+                   grazing_cos: float = 0.15, full_cos: float = 0.5) -> np.ndarray:
+    """(H, N) in [0, 1]: how surely the sensor returns each twin point under each pose: 0 when occluded or
+    seen beyond acos(grazing_cos), rising to 1 at acos(full_cos) (returns thin out at grazing angles)."""
+    H, N = len(poses.s), len(points)
+    cam = -np.einsum("hji,hj->hi", poses.R, poses.t) / poses.s[:, None]
+    d = points[None] - cam[:, None]
+    dist = np.linalg.norm(d, axis=-1)
+    cos = -(normals[None] * d).sum(-1) / dist
+    ramp = np.clip((cos - grazing_cos) / (full_cos - grazing_cos), 0.0, 1.0)
+    rays = np.concatenate([np.broadcast_to(cam[:, None], d.shape), d / dist[..., None]], -1).reshape(-1, 6)
+    hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().reshape(H, N)
+    return ramp * (hit >= dist - tol_m / poses.s[:, None])
 
 
 def ortho_visible(scene, points: np.ndarray, normals: np.ndarray, views: np.ndarray, size_m: float) -> np.ndarray:
