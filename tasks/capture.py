@@ -179,27 +179,40 @@ def make_demo_capture(category: str, feature_key: str, seed: int, cfg: CaptureCo
     return cloud, frame_from_matrix(object2camera @ gt.feature2object, gt.feature_type, gt.extent_m)
 
 
-def twin_feature_from_shape(obj: Any, feature_key: str, resolution_px: int = 160) -> TwinFeature:
-    """A TwinFeature made from a shapes.PartedMesh as the reconstruct stage would give it: the tool mesh with
-    part = 1 on the feature part's vertices, and as feature points the part's surface seen by a camera
-    looking at the feature along its z axis (the labelled patch of a twin image lifted to 3D)."""
+def twin_feature_from_shape(obj: Any, feature_key: str, view_tilt_deg: float = 40.0, label: str = "patch",
+                            resolution_px: int = 200) -> TwinFeature:
+    """A TwinFeature made from a shapes.PartedMesh as the reconstruct stage (depth-lift) makes one: a camera
+    looks at the feature from view_tilt_deg off its z axis, the feature part's pixels are lifted to 3D as
+    the feature points, and the mesh (subdivided to 4 mm edges) gets part = 1 on the vertices within 3 mm
+    of them (label="patch"), or on every vertex of the feature part (label="part")."""
+    import trimesh
+
+    from tasks.artifacts import Mesh
+
     if feature_key not in obj.features:
         raise ConfigError(f"capture: {obj.category} has no feature {feature_key!r}; expected one of {', '.join(obj.features)}")
     gt = obj.features[feature_key]
-    from tasks.artifacts import Mesh
-
-    labels = (np.asarray(obj.part) == gt.part).astype(np.int64)
     T = np.asarray(gt.feature2object, np.float64)
     size = float(np.linalg.norm(np.ptp(np.asarray(obj.vertices), axis=0)))
-    eye = T[:3, 3] + T[:3, 2] * (2.0 * size + 0.2)
+    tilt = math.radians(view_tilt_deg)
+    view = math.cos(tilt) * T[:3, 2] + math.sin(tilt) * T[:3, 1]
+    eye = T[:3, 3] + view * (2.0 * size + 0.2)
     object2camera = look_at(eye, T[:3, 3], T[:3, 0])
     cfg = CaptureConfig(resolution_px=(resolution_px, resolution_px), fov_deg=2 * math.degrees(math.atan(0.6 * size / (2.0 * size + 0.2))),
                         noise_m=0.0, dropout=0.0, outlier_fraction=0.0, grazing_limit_deg=85.0)
     cloud, part = simulate_capture_parts(obj, object2camera, cfg)
     camera2object = np.linalg.inv(object2camera)
     pts = cloud.points[part == gt.part] @ camera2object[:3, :3].T + camera2object[:3, 3]
-    mesh = Mesh(np.asarray(obj.vertices, np.float64), np.asarray(obj.faces, np.int64), labels)
-    return TwinFeature(mesh, pts, gt.feature_type, view=-1, backend="shapes")
+    if label == "part":
+        v, f = np.asarray(obj.vertices, np.float64), np.asarray(obj.faces, np.int64)
+        labels = (np.asarray(obj.part) == gt.part).astype(np.int64)
+    else:
+        v, f = trimesh.remesh.subdivide_to_size(np.asarray(obj.vertices, np.float64), np.asarray(obj.faces, np.int64),
+                                                max_edge=0.004, max_iter=12)
+        from scipy.spatial import cKDTree
+        near, _ = cKDTree(pts).query(v, distance_upper_bound=0.003) if len(pts) else (np.full(len(v), np.inf), None)
+        labels = np.isfinite(near).astype(np.int64)
+    return TwinFeature(Mesh(v, np.asarray(f, np.int64), labels), pts, gt.feature_type, view=-1, backend="shapes")
 
 
 def frame_from_matrix(feature2cloud: np.ndarray, feature_type: str, extent_m: float = 0.0,

@@ -48,7 +48,7 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
                             f"feature2cloud_prior; re-run the register stage")
     prior = np.asarray(reg.transforms["feature2cloud_prior"], np.float64)
     if twin is not None:
-        from tasks.register_twin import twin_feature_frame
+        from tasks.register_twin_frame import twin_feature_frame
         feature2twin, _ = twin_feature_frame(twin)
         prior = _rigid(np.asarray(reg.transforms["feature_twin2cloud"]) @ feature2twin)
     cloud = reg.labelled_cloud

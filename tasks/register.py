@@ -21,7 +21,8 @@ from tasks.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, regi
 from tasks.register_align import Poses, Side, agreement, camera_weights, query
 from tasks.register_default import align_default, local_radius
 from tasks.register_prep import PreparedCloud, check_cloud, prepare_cloud
-from tasks.register_twin import TwinSample, sample_twin, twin_feature_frame
+from tasks.register_twin import TwinSample, sample_twin, with_feature_region
+from tasks.register_twin_frame import complete_feature
 
 
 class RegisterConfig(BaseModel):
@@ -100,7 +101,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     diag.append({"step": "prepare_cloud", "points_in": int(len(pts)), "nonfinite": int((~finite).sum()),
                  "outliers_removed": prepared.n_outliers, "working_points": int(len(prepared.points))})
     tw = sample_twin(twin, cfg.voxel_size_m, cfg.seed)
-    feature2twin, extent_twin = twin_feature_frame(twin)
+    feature2twin, extent_twin, region = complete_feature(twin)
+    tw = with_feature_region(tw, region, 1.5 * cfg.voxel_size_m)
     diag.append({"step": "prepare_twin", "hull_points": int(len(tw.points)), "feature_points": int(tw.label.sum()),
                  "twin_size_m": tw.size_m})
     if cfg.method == "default":

@@ -1,7 +1,7 @@
-"""The twin side of registration: an exposed, labelled surface sample of the twin mesh and the twin's feature frame."""
+"""The twin side of registration: an exposed, labelled surface sample of the twin mesh (its hull point cloud)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from tasks.lazy import lazy_import
@@ -31,10 +31,10 @@ class TwinSample:
 def sample_twin(twin: TwinFeature, spacing_m: float, seed: int = 0, max_points: int = 8000) -> TwinSample:
     """The twin's hull point cloud: its surface sampled about every `spacing_m`, keeping only points seen
     from outside (faces buried inside overlapping parts are dropped), with labels and outward normals."""
-    v, f, area, face_n, face_label = _faces(twin)
-    scene = _scene(v, f)
+    v, f, area, face_n, face_label = mesh_faces(twin)
+    scene = mesh_scene(v, f)
     n = int(np.clip(area.sum() / spacing_m ** 2, 500, max_points))
-    pts, pick = _sample_faces(v, f, area, np.arange(len(f)), n, seed)
+    pts, pick = sample_faces(v, f, area, np.arange(len(f)), n, seed)
     normals = face_n[pick]
     keep = exposed(scene, pts, normals, float(np.linalg.norm(v.max(0) - v.min(0))))
     if keep.sum() < 100:
@@ -52,46 +52,15 @@ def sample_twin(twin: TwinFeature, spacing_m: float, seed: int = 0, max_points: 
                       patch, patch_n)
 
 
-def twin_feature_frame(twin: TwinFeature) -> tuple[np.ndarray, float]:
-    """The twin's feature frame (4, 4) feature2twin and the feature's size in metres, from its labels.
-
-    The outward direction o is the mean outward normal of the labelled surface seen from outside;
-    when that is weak (a thin plate labelled on both sides) the mean normal at the twin's feature
-    points (the patch lifted from the chosen image) decides. plane: z = normal of the plane fitted
-    to the labelled surface facing o, origin at the patch centre (a rim ring gives the ring's centre,
-    in the air). edge: x along the labelled strip pointing away from the object's centre (heel to
-    tip), z = o made orthogonal to x, origin at the outermost point halfway along. vertex: z = o,
-    origin at the front-most labelled point.
-    """
-    v, f, area, face_n, face_label = _faces(twin)
-    scene = _scene(v, f)
-    size = float(np.linalg.norm(v.max(0) - v.min(0)))
-    all_pts, all_pick = _sample_faces(v, f, area, np.arange(len(f)), 1500, 1)
-    obj_centre = all_pts[exposed(scene, all_pts, face_n[all_pick], size)].mean(0)
-    fp = np.asarray(twin.feature_points, np.float64).reshape(-1, 3)
-    fp_n = None
-    if len(fp) >= 10:
-        closest = scene.compute_closest_points(o3d.core.Tensor(fp.astype(np.float32)))
-        fp_n = face_n[closest["primitive_ids"].numpy().astype(np.int64)]
-    idx = np.flatnonzero(face_label)
-    if len(idx):
-        pts, pick = _sample_faces(v, f, area, idx, 2000, 2)
-        normals = face_n[pick]
-        keep = exposed(scene, pts, normals, size)
-        if keep.sum() >= 10:
-            pts, normals = pts[keep], normals[keep]
-    elif fp_n is not None:
-        pts, normals = fp, fp_n
-    else:
-        raise ConfigError(f"register: the twin labels {int((np.asarray(twin.mesh.part) == 1).sum())} feature "
-                          f"vertices and has {len(fp)} feature points; expected a labelled feature (check reconstruct)")
-    o = _exposed_mean_normal(scene, v, f, area, face_n, idx, size) if len(idx) else normals.mean(0)
-    if np.linalg.norm(o) < 0.15 and fp_n is not None:
-        o = fp_n.mean(0)
-    if np.linalg.norm(o) < 1e-6:
-        o = pts.mean(0) - obj_centre
-    o = o / np.linalg.norm(o)
-    return _frame_from_points(pts, normals, o, obj_centre, twin.feature_type)
+def with_feature_region(tw: TwinSample, region: np.ndarray, radius_m: float) -> TwinSample:
+    """tw with label 1 on the samples within radius_m of the completed feature surface region (K, 3)."""
+    if len(region) < 10:
+        return tw
+    d, _ = cKDTree(region).query(tw.points, distance_upper_bound=radius_m)
+    label = np.isfinite(d).astype(np.int32)
+    if label.sum() < 5:
+        return tw
+    return replace(tw, label=label)
 
 
 def exposed(scene: o3d.t.geometry.RaycastingScene, pts: np.ndarray, normals: np.ndarray, size_m: float,
@@ -109,61 +78,9 @@ def exposed(scene: o3d.t.geometry.RaycastingScene, pts: np.ndarray, normals: np.
     return seen
 
 
-def _exposed_mean_normal(scene, v, f, area, face_n, idx, size_m, max_faces: int = 6000) -> np.ndarray:
-    """Area-weighted mean outward normal of faces `idx`, each weighted by the fraction of it seen from outside."""
-    if len(idx) > max_faces:
-        idx = np.random.default_rng(3).choice(idx, max_faces, replace=False, p=area[idx] / area[idx].sum())
-    a, b, c = v[f[idx, 0]], v[f[idx, 1]], v[f[idx, 2]]
-    g = (a + b + c) / 3.0
-    probes = np.concatenate([g, (g + a) / 2, (g + b) / 2, (g + c) / 2])
-    seen = exposed(scene, probes, np.tile(face_n[idx], (4, 1)), size_m).reshape(4, -1).mean(0)
-    total = (area[idx] * seen).sum()
-    return (area[idx, None] * seen[:, None] * face_n[idx]).sum(0) / max(total, 1e-12)
-
-
-def _frame_from_points(pts: np.ndarray, normals: np.ndarray, o: np.ndarray, obj_centre: np.ndarray,
-                       feature_type: str) -> tuple[np.ndarray, float]:
-    centre = pts.mean(0)
-    evals, evecs = np.linalg.eigh(np.cov((pts - centre).T))
-    if feature_type == "plane":
-        z = evecs[:, 0] * (1.0 if evecs[:, 0] @ o >= 0 else -1.0)
-        for _ in range(3):                                         # keep the face that looks along z, refit
-            face = normals @ z > np.cos(np.radians(30))
-            if face.sum() < 10:
-                break
-            c = pts[face].mean(0)
-            w, e = np.linalg.eigh(np.cov((pts[face] - c).T))
-            z = e[:, 0] * (1.0 if e[:, 0] @ z >= 0 else -1.0)
-        face = normals @ z > np.cos(np.radians(30))
-        sel = pts[face] if face.sum() >= 10 else pts
-        c = sel.mean(0)
-        x = _orthogonal(np.linalg.eigh(np.cov((sel - c).T))[1][:, 2], z)
-        y = np.cross(z, x)
-        u, w = (sel - c) @ x, (sel - c) @ y
-        origin = c + x * 0.5 * (u.max() + u.min()) + y * 0.5 * (w.max() + w.min())
-        extent = float(max(u.max() - u.min(), w.max() - w.min()))
-    elif feature_type == "edge":
-        x = evecs[:, 2] * (1.0 if evecs[:, 2] @ (centre - obj_centre) >= 0 else -1.0)
-        z = _orthogonal(o, x)
-        t = (pts - centre) @ x
-        mid = 0.5 * (t.max() + t.min())
-        slab = np.abs(t - mid) < max(0.05 * (t.max() - t.min()), 1e-4)
-        y = np.cross(z, x)
-        origin = centre + x * mid + z * ((pts[slab] - centre) @ z).max() + y * np.median((pts[slab] - centre) @ y)
-        extent = float(t.max() - t.min())
-    else:
-        z = o
-        x = _orthogonal(evecs[:, 2] if abs(evecs[:, 2] @ z) < 0.9 else evecs[:, 1], z)
-        d = (pts - centre) @ z
-        front = d > d.max() - max(0.001, 0.02 * (d.max() - d.min()))
-        origin = pts[front].mean(0) + z * (d.max() - d[front].mean())
-        extent = 0.0
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T, extent
-
-
-def _faces(twin: TwinFeature):
+def mesh_faces(twin: TwinFeature):
+    """Vertices (V, 3), faces (F, 3) without degenerate ones, their areas (F,), outward unit normals (F, 3)
+    and whether each face is labelled (F,) bool (two of its vertices have part 1)."""
     v = np.asarray(twin.mesh.vertices, np.float64)
     f = np.asarray(twin.mesh.faces, np.int64)
     if len(f) == 0 or len(v) < 3:
@@ -183,13 +100,15 @@ def _faces(twin: TwinFeature):
     return v, f, area, face_n, face_label
 
 
-def _scene(v: np.ndarray, f: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+def mesh_scene(v: np.ndarray, f: np.ndarray) -> o3d.t.geometry.RaycastingScene:
+    """An Open3D ray-casting scene of the triangles."""
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f.astype(np.uint32)))
     return scene
 
 
-def _sample_faces(v, f, area, idx, n, seed) -> tuple[np.ndarray, np.ndarray]:
+def sample_faces(v, f, area, idx, n, seed) -> tuple[np.ndarray, np.ndarray]:
+    """n points (n, 3) uniform by area over the faces idx, and the face of each (n,)."""
     rng = np.random.default_rng(seed)
     pick = idx[rng.choice(len(idx), size=n, p=area[idx] / area[idx].sum())]
     r1, r2 = rng.random(n), rng.random(n)
@@ -203,11 +122,3 @@ def _fibonacci(n: int) -> np.ndarray:
     phi = np.arccos(1 - 2 * i / n)
     theta = np.pi * (1 + 5 ** 0.5) * i
     return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], axis=1)
-
-
-def _orthogonal(v: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Unit vector of v made orthogonal to unit z (any orthogonal direction when v is parallel to z)."""
-    x = v - (v @ z) * z
-    if np.linalg.norm(x) < 1e-9:
-        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
-    return x / np.linalg.norm(x)

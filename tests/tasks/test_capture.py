@@ -78,11 +78,15 @@ def test_demo_capture_is_a_variant_with_its_truth_frame_on_the_points():
         make_demo_capture("hammer", "claw", 0, cfg)
 
 
-def test_twin_feature_labels_the_feature_part_and_lifts_its_seen_patch():
+def test_twin_feature_labels_the_seen_patch_like_depth_lift_or_the_whole_part():
     obj = shapes.make_object("hammer")
     gt = obj.features["striking_face"]
-    twin = twin_feature_from_shape(obj, "striking_face")
-    np.testing.assert_array_equal(twin.mesh.part, (obj.part == gt.part).astype(int))
+    part = twin_feature_from_shape(obj, "striking_face", label="part")
+    np.testing.assert_array_equal(part.mesh.part, (obj.part == gt.part).astype(int))
+    twin = twin_feature_from_shape(obj, "striking_face", view_tilt_deg=40.0)
     assert len(twin.feature_points) > 20 and twin.feature_type == "plane"
     d = (twin.feature_points - gt.feature2object[:3, 3]) @ gt.feature2object[:3, 2]
-    assert np.percentile(np.abs(d), 90) < 5e-4                              # on the striking face (its chamfer aside)
+    assert np.percentile(np.abs(d), 50) < 5e-4                              # mostly on the striking face
+    labelled = twin.mesh.vertices[twin.mesh.part == 1]
+    assert len(twin.mesh.vertices) > len(obj.vertices)                     # subdivided as depth-lift does
+    assert np.linalg.norm(labelled - gt.feature2object[:3, 3], axis=1).max() < 0.03

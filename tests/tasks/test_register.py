@@ -137,3 +137,15 @@ def test_real_hammer_scan_against_the_procedural_twin():
     gt = o2c @ f2o
     assert np.linalg.norm(np.array(frame.origin) - gt[:3, 3]) < 0.005
     assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 6.0
+
+
+@pytest.mark.parametrize("category, key", [(c, k) for c in shapes.TOOL_CATEGORIES
+                                           for k in shapes.make_object(c).features])
+def test_twin_frame_is_completed_from_a_one_sided_patch(category, key):
+    from tasks.register_twin_frame import complete_feature
+    obj = shapes.make_object(category, shapes.sample_params(category, np.random.default_rng(3), (0.9, 1.1), 0.2))
+    gt = obj.features[key].feature2object
+    T, extent, region = complete_feature(twin_feature_from_shape(obj, key, view_tilt_deg=50.0))
+    assert np.linalg.norm(T[:3, 3] - gt[:3, 3]) < 0.003
+    assert np.degrees(np.arccos(np.clip(T[:3, 2] @ gt[:3, 2], -1, 1))) < 3.0
+    assert len(region) >= 3 and np.linalg.norm(region.mean(0) - gt[:3, 3]) < max(0.02, extent)
