@@ -34,9 +34,9 @@ class RegisterConfig(BaseModel):
     min_points: int = Field(200, ge=10)              # fewer finite points than this is an error
     flat_tolerance_m: float = Field(2e-4, ge=0.0)    # a cloud thinner than this in every direction is flat
     min_fitness: float = Field(0.3, ge=0.0, le=1.0)  # fraction of real points the twin explains, below: error
-    n_views: int = Field(40, ge=4)                   # viewing directions tried for the coarse hypotheses
-    n_rolls: int = Field(12, ge=1)                   # rolls per viewing direction
-    n_candidates: int = Field(8, ge=1)               # hypotheses refined by coarse ICP
+    n_views: int = Field(32, ge=4)                   # viewing directions tried for the coarse hypotheses
+    n_rolls: int = Field(10, ge=1)                   # rolls per viewing direction
+    n_candidates: int = Field(6, ge=1)               # hypotheses refined by coarse ICP
     n_finalists: int = Field(3, ge=1)                # hypotheses refined at full resolution
     local_refine: bool = True                        # refine the feature's neighbourhood on its own
     feature_view_prior: float = Field(0.15, ge=0.0)   # tie-break: weight for poses under which the sensor sees the feature
@@ -101,8 +101,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     diag.append({"step": "prepare_cloud", "points_in": int(len(pts)), "nonfinite": int((~finite).sum()),
                  "outliers_removed": prepared.n_outliers, "working_points": int(len(prepared.points))})
     tw = sample_twin(twin, cfg.voxel_size_m, cfg.seed)
-    feature2twin, extent_twin, region = complete_feature(twin)
-    tw = with_feature_region(tw, region, 1.5 * cfg.voxel_size_m)
+    feature2twin, extent_twin, region = complete_feature(twin, tw)
+    tw = with_feature_region(tw, region, max(1.5 * cfg.voxel_size_m, 0.08 * extent_twin))
     diag.append({"step": "prepare_twin", "hull_points": int(len(tw.points)), "feature_points": int(tw.label.sum()),
                  "twin_size_m": tw.size_m})
     if cfg.method == "default":

@@ -25,10 +25,10 @@ def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndar
     rng = np.random.default_rng(cfg.seed)
     vox = cfg.voxel_size_m
     twin_c = _subsample_side(tw.points, tw.normals, 800, rng)
-    twin_f = _subsample_side(tw.points, tw.normals, 2000, rng)
+    twin_f = _subsample_side(tw.points, tw.normals, 1600, rng)
     cp, cn = downsample(prepared.points, prepared.normals, 2.5 * vox)
     cloud_c = _subsample_side(cp, cn, 400, rng)
-    cloud_f = _subsample_side(prepared.points, prepared.normals, 1500, rng)
+    cloud_f = _subsample_side(prepared.points, prepared.normals, 1200, rng)
     hyps, view_of, seen_by_view = view_hypotheses(twin_c, tw.scene, cloud_c, cfg.n_views, cfg.n_rolls)
     size_c = float(np.median(hyps.s)) * tw.size_m
     twin_q = _subsample_side(twin_c.points, twin_c.normals, 160, rng)
@@ -39,7 +39,7 @@ def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndar
     top = distinct_best(hyps, quick, cfg.n_candidates)
     seeds = hyps.take(np.repeat(top, 3))
     seeds.s = seeds.s * np.tile([1.0, 0.8, 1.25], len(top))
-    cand = two_sided_icp(seeds, twin_c, tw.scene, cloud_c, list(np.geomspace(0.04 * size_c, 2.5 * vox, 10)))
+    cand = two_sided_icp(seeds, twin_c, tw.scene, cloud_c, list(np.geomspace(0.04 * size_c, 2.5 * vox, 9)))
     coarse_score = soft_agreement(cand, twin_c, tw.scene, cloud_c, 2.0 * vox)
     diag.append({"step": "coarse", "hypotheses": int(len(hyps.s)), "refined": int(len(cand.s)),
                  "best_score": float(coarse_score.max()), "scores": [float(x) for x in np.sort(coarse_score)[::-1]]})

@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 
 from flows.errors import ConfigError
 from tasks.artifacts import TwinFeature
-from tasks.register_twin import exposed, mesh_faces, mesh_scene, sample_faces
+from tasks.register_twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 from tasks.lazy import lazy_import
 
 o3d = lazy_import("open3d")
@@ -28,18 +28,21 @@ def twin_feature_frame(twin: TwinFeature) -> tuple[np.ndarray, float]:
     return T, extent
 
 
-def complete_feature(twin: TwinFeature) -> tuple[np.ndarray, float, np.ndarray]:
+def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tuple[np.ndarray, float, np.ndarray]:
     """feature2twin (4, 4), the feature's size (m) and the completed feature surface (K, 3) twin frame:
-    the whole face, the edge's strip, the tip's end, whatever part of it the labels covered."""
+    the whole face, the edge's strip, the tip's end, whatever part of it the labels covered. `sample`,
+    the twin's hull point cloud when the caller has it, saves sampling the surface again."""
     v, f, area, face_n, face_label = mesh_faces(twin)
-    scene = mesh_scene(v, f)
     size = float(np.linalg.norm(v.max(0) - v.min(0)))
-    spacing = float(np.clip(size / 150.0, 0.0008, 0.003))
-    S, S_n = _exposed_sample(scene, v, f, area, face_n, np.arange(len(f)), area.sum() / spacing ** 2, 20000, size, 1)
+    if sample is None:
+        sample = sample_twin(twin, float(np.clip(size / 150.0, 0.0008, 0.003)), max_points=20000)
+    scene = sample.scene
+    S, S_n = sample.points, sample.normals
+    spacing = float(np.sqrt(area.sum() / max(len(S), 1)))
     idx = np.flatnonzero(face_label)
     L = L_n = np.zeros((0, 3))
     if len(idx):
-        L, L_n = _exposed_sample(scene, v, f, area, face_n, idx, 4 * area[idx].sum() / spacing ** 2, 6000, size, 2)
+        L, L_n = _exposed_sample(scene, v, f, area, face_n, idx, 16 * area[idx].sum() / spacing ** 2, 4000, size, 2)
     fp = np.asarray(twin.feature_points, np.float64).reshape(-1, 3)
     fp_n = None
     if len(fp) >= 10:
@@ -59,13 +62,14 @@ def complete_feature(twin: TwinFeature) -> tuple[np.ndarray, float, np.ndarray]:
     o = o / np.linalg.norm(o)
     if twin.feature_type == "plane":
         near = cKDTree(L).query(S, distance_upper_bound=0.003)[0] < np.inf      # the flat face beside the labels
-        return _plane(np.concatenate([L, S[near]]), np.concatenate([L_n, S_n[near]]), S, S_n, o, spacing, size)
+        return _plane(np.concatenate([L, S[near]]), np.concatenate([L_n, S_n[near]]), S, S_n, o, spacing, size,
+                      (v, f, area, face_n))
     if twin.feature_type == "edge":
         return _edge(L, S, o, centre, spacing, size)
     return _vertex(L, S, S_n, o, size)
 
 
-def _plane(L, L_n, S, S_n, o, spacing, size):
+def _plane(L, L_n, S, S_n, o, spacing, size, mesh):
     z = _dominant_normal(L_n, o)                                # a flat face beats the curved walls around it
     seed, seed_n = L, L_n
     tol = max(0.001, 0.005 * size)
@@ -87,6 +91,7 @@ def _plane(L, L_n, S, S_n, o, spacing, size):
     face = pts[_connected_to(pts, len(seed), 2.5 * spacing)]
     if len(face) >= 10:
         z = _smallest_axis(face, z)
+        face = _densify(face, z, c, level, tol, spacing, mesh)
     fc = face.mean(0)
     x = _orthogonal(np.linalg.eigh(np.cov((face - fc).T))[1][:, 2], z)
     y = np.cross(z, x)
@@ -176,6 +181,23 @@ def _vertex(L, S, S_n, o, size):
     x = _orthogonal(np.linalg.eigh(np.cov((sel - sel.mean(0)).T))[1][:, 1], z)
     tip = pts[(lat < r_lat) & (t > front - max(0.004, r_lat))]
     return _matrix(x, z, m + z * front), 0.0, tip if len(tip) >= 3 else L
+
+
+def _densify(face, z, c, level, tol, spacing, mesh):
+    """The face resampled densely from the mesh triangles that lie in it (its middle to a fraction of the
+    hull sample's spacing); triangles buried inside other parts are left out by staying near the samples."""
+    v, f, area, face_n = mesh
+    g = v[f].mean(1)
+    tri = np.flatnonzero((np.abs((g - c) @ z - level) < tol) & (face_n @ z > np.cos(np.radians(20))))
+    if not len(tri):
+        return face
+    d, _ = cKDTree(face).query(g[tri], distance_upper_bound=1.5 * spacing)
+    tri = tri[np.isfinite(d)]
+    if area[tri].sum() <= 0:
+        return face
+    n = int(np.clip(16 * area[tri].sum() / spacing ** 2, 200, 6000))
+    pts, _ = sample_faces(v, f, area, tri, n, 3)
+    return np.concatenate([face, pts])
 
 
 def _axis_of_revolution(normals: np.ndarray) -> np.ndarray:
