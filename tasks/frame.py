@@ -37,20 +37,22 @@ class FrameConfig(BaseModel):
 def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None = None) -> FeatureFrame:
     """The task frame of `reg` (a register.Registration) in the cloud's coordinates.
 
-    `twin`, when given, recomputes the twin's own feature frame (otherwise the registration's prior
-    is used as is). Raises ConfigError for an unknown feature type and PipelineError when the
-    registration carries no transform to start from.
+    The start is the registration's feature2cloud_prior; `twin` is needed only for a registration
+    without one (the twin's frame is then carried by feature_twin2cloud). Raises ConfigError for an
+    unknown feature type and PipelineError when there is nothing to start from.
     """
     if feature_type not in FEATURE_TYPES:
         raise ConfigError(f"frame: feature type {feature_type!r} is not one of {', '.join(FEATURE_TYPES)}")
-    if "feature2cloud_prior" not in reg.transforms:
-        raise PipelineError(f"frame: the registration holds transforms {sorted(reg.transforms)} but not "
-                            f"feature2cloud_prior; re-run the register stage")
-    prior = np.asarray(reg.transforms["feature2cloud_prior"], np.float64)
-    if twin is not None:
+    if "feature2cloud_prior" in reg.transforms:
+        prior = np.asarray(reg.transforms["feature2cloud_prior"], np.float64)
+    elif twin is not None and "feature_twin2cloud" in reg.transforms:
+        from tasks.register import carry_frame
         from tasks.register_twin_frame import twin_feature_frame
         feature2twin, _ = twin_feature_frame(twin)
-        prior = _rigid(np.asarray(reg.transforms["feature_twin2cloud"]) @ feature2twin)
+        prior = carry_frame(np.asarray(reg.transforms["feature_twin2cloud"], np.float64), feature2twin, feature_type)
+    else:
+        raise PipelineError(f"frame: the registration holds transforms {sorted(reg.transforms)} but not "
+                            f"feature2cloud_prior; re-run the register stage")
     cloud = reg.labelled_cloud
     labels = np.zeros(len(cloud.points), bool) if cloud.labels is None else np.asarray(cloud.labels) == 1
     every = np.asarray(cloud.points, np.float64)
@@ -68,7 +70,7 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         T, residual, agree, n_used, extent_fit = _edge(pts, every, prior, extent, cfg)
         extent = extent_fit or extent
     else:
-        T, residual, agree, n_used = _vertex(pts, every, prior, cfg)
+        T, residual, agree, n_used = _vertex(pts, every, prior, np.asarray(getattr(reg, "tip_offset_m", (0, 0, 0)), float), cfg)
     support = min(1.0, n_used / (3.0 * cfg.min_points))
     fit_term = float(np.exp(-(residual / (2.0 * cfg.plane_inlier_m)) ** 2))
     confidence = fit_quality * support * agree * (0.5 + 0.5 * fit_term)
@@ -203,8 +205,9 @@ def _edge(pts, every, prior, extent, cfg):
     return _matrix(x, z, origin), residual, agree, len(strip), hi - lo
 
 
-def _vertex(pts, every, prior, cfg):
-    """The front-most real point near the prior's axis (the real tool may be longer or shorter)."""
+def _vertex(pts, every, prior, tip_offset, cfg):
+    """The front-most real point near the prior's axis (the real tool may be longer or shorter), across the
+    axis at the seen tip's centroid moved by tip_offset (3,) (the twin's way from its seen tip to its axis)."""
     z0, o0 = prior[:3, 2], prior[:3, 3]
     rel = every - o0
     d_all = rel @ z0
@@ -221,7 +224,16 @@ def _vertex(pts, every, prior, cfg):
     tip = float(np.percentile(front, 90))
     agree = 1.0 if abs(tip) < 0.5 * cfg.vertex_window_m else 0.6
     spread = float(np.std(front))
-    return _matrix(prior[:3, 0], z0, o0 + z0 * tip), spread, agree, int(near.sum())
+    origin = o0 + z0 * tip
+    front_pts = every[near][d_all[near] > top - 0.003]
+    ray = origin / max(np.linalg.norm(origin), 1e-9)                 # the sensor sits at the cloud's origin
+    side_view = abs(ray @ z0) < np.cos(np.radians(45.0))              # only one side of the tip is seen
+    if len(front_pts) >= 5 and side_view and np.linalg.norm(tip_offset) > 0:
+        across = front_pts.mean(0) + tip_offset - o0
+        across -= (across @ z0) * z0
+        if np.linalg.norm(across) < radius:
+            origin = origin + across
+    return _matrix(prior[:3, 0], z0, origin), spread, agree, int(near.sum())
 
 
 def _robust_plane(pts, z0, o0, scale_floor, iterations: int = 8):

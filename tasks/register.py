@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from flows.errors import PipelineError
 from tasks import codec
 from tasks.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, register_type
+from tasks.register_affine import similar
 from tasks.register_align import Poses, Side, agreement, camera_weights, query
 from tasks.register_default import align_default, local_radius
 from tasks.register_prep import PreparedCloud, check_cloud, prepare_cloud
@@ -38,7 +39,8 @@ class RegisterConfig(BaseModel):
     n_rolls: int = Field(10, ge=1)                   # rolls per viewing direction
     n_candidates: int = Field(6, ge=1)               # hypotheses refined by coarse ICP
     n_finalists: int = Field(3, ge=1)                # hypotheses refined at full resolution
-    local_refine: bool = True                        # refine the feature's neighbourhood on its own
+    local_refine: bool = True                        # refine the feature's neighbourhood on its own (affine)
+    local_stiffness: float = Field(3e-4, ge=0.0)     # how strongly that refinement is held to the global similarity
     feature_view_prior: float = Field(0.15, ge=0.0)   # tie-break: weight for poses under which the sensor sees the feature
     sensor2cloud: Optional[tuple[tuple[float, ...], ...]] = None   # (4, 4) sensor pose; None = cloud in sensor frame
     seed: int = 0
@@ -62,6 +64,7 @@ class Registration(Artifact):
     diagnostics: tuple[dict[str, Any], ...] = field(default_factory=tuple)
     feature_size_xy_m: tuple[float, float] = (0.0, 0.0)    # the twin's feature patch along the prior's x and y, scaled
     patch_seen_share: tuple[float, float] = (1.0, 1.0)     # share of those spans the sensor sees under the pose
+    tip_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)   # vertex: origin minus the seen tip's centroid
 
     def parts(self) -> dict[str, bytes]:
         meta = {"schema": self.schema_version, "method": self.method, "fitness": _round(self.fitness),
@@ -69,6 +72,7 @@ class Registration(Artifact):
                 "feature_extent_m": _round(self.feature_extent_m),
                 "feature_size_xy_m": [_round(v) for v in self.feature_size_xy_m],
                 "patch_seen_share": [_round(v) for v in self.patch_seen_share],
+                "tip_offset_m": [_round(v) for v in self.tip_offset_m],
                 "transforms": {k: _round(np.asarray(v, np.float64)).tolist() for k, v in sorted(self.transforms.items())},
                 "diagnostics": [_jsonable(d) for d in self.diagnostics]}
         return {"registration.json": codec.json_bytes(meta), "labelled_cloud.ply": self.labelled_cloud.ply()}
@@ -79,7 +83,8 @@ class Registration(Artifact):
         return cls({k: np.asarray(v, np.float64) for k, v in meta["transforms"].items()}, meta["fitness"],
                    meta["inlier_rmse_m"], PointCloud.from_ply(parts["labelled_cloud.ply"]), meta["feature_type"],
                    meta["feature_extent_m"], meta["method"], tuple(meta["diagnostics"]),
-                   tuple(meta.get("feature_size_xy_m", (0.0, 0.0))), tuple(meta.get("patch_seen_share", (1.0, 1.0))))
+                   tuple(meta.get("feature_size_xy_m", (0.0, 0.0))), tuple(meta.get("patch_seen_share", (1.0, 1.0))),
+                   tuple(meta.get("tip_offset_m", (0.0, 0.0, 0.0))))
 
 
 register_type(Registration)
@@ -106,10 +111,10 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     diag.append({"step": "prepare_twin", "hull_points": int(len(tw.points)), "feature_points": int(tw.label.sum()),
                  "twin_size_m": tw.size_m})
     if cfg.method == "default":
-        global_pose, local_pose = align_default(tw, prepared, feature2twin, extent_twin, cfg, diag)
+        global_pose, local_map = align_default(tw, prepared, feature2twin, extent_twin, cfg, diag)
     else:
         from tasks.register_baselines import BASELINES
-        global_pose, local_pose = BASELINES[cfg.method](tw, twin, prepared, feature2twin, extent_twin, cfg, diag)
+        global_pose, local_map = BASELINES[cfg.method](tw, twin, prepared, feature2twin, extent_twin, cfg, diag)
     fine_twin = Side(tw.points, tw.normals, tw.tree)
     cloud_side = Side(prepared.points, prepared.normals, prepared.tree)
     fitness, coverage, rmse = (float(a[0]) for a in agreement(global_pose, fine_twin, tw.scene, cloud_side,
@@ -120,26 +125,66 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
         raise PipelineError(f"register: fitness {fitness:.2f} < min_fitness {cfg.min_fitness:.2f} (share of real "
                             f"points within {3 * cfg.voxel_size_m * 1000:.1f} mm of the aligned twin); check that "
                             f"the cloud shows the tool named in the task, or try a larger voxel_size_m")
-    labels = transfer_labels(tw, global_pose, local_pose, prepared, feature2twin, extent_twin, cfg.voxel_size_m)
-    diag.append({"step": "transfer_labels", "feature_points": int(labels.sum())})
     T_global = global_pose.matrices()[0]
-    T_local = local_pose.matrices()[0]
-    prior = T_local @ feature2twin
-    prior[:3, :3] = _orthonormal(prior[:3, :3])
+    T_local = np.asarray(local_map, np.float64)
+    labels = transfer_labels(tw, T_global, T_local, prepared, feature2twin, extent_twin, cfg.voxel_size_m)
+    diag.append({"step": "transfer_labels", "feature_points": int(labels.sum())})
+    prior = carry_frame(T_local, feature2twin, twin.feature_type)
     normals_cloud = prepared.normals[query(prepared.tree, prepared.full)[1]]
     out_pts = prepared.full @ sensor2cloud[:3, :3].T + sensor2cloud[:3, 3]
     out_nrm = normals_cloud @ sensor2cloud[:3, :3].T
     transforms = {"twin2cloud": sensor2cloud @ T_global, "cloud2twin": np.linalg.inv(sensor2cloud @ T_global),
                   "feature_twin2cloud": sensor2cloud @ T_local, "feature2cloud_prior": sensor2cloud @ prior}
-    size_xy, seen_share = _patch_view(tw, feature2twin, local_pose)
+    size_xy, seen_share = _patch_view(tw, feature2twin, T_local)
+    tip_offset = _tip_offset(tw, feature2twin, T_local, prior) if twin.feature_type == "vertex" else np.zeros(3)
+    tip_offset = sensor2cloud[:3, :3] @ tip_offset
+    local_scale = float(np.cbrt(abs(np.linalg.det(T_local[:3, :3]))))
     return Registration(transforms, fitness, rmse, PointCloud(out_pts, out_nrm, None, labels.astype(np.int32)),
-                        twin.feature_type, float(extent_twin * local_pose.s[0]), cfg.method, tuple(diag), size_xy,
-                        seen_share)
+                        twin.feature_type, float(extent_twin * local_scale), cfg.method, tuple(diag), size_xy,
+                        seen_share, tuple(float(v) for v in tip_offset))
 
 
-def _patch_view(tw: TwinSample, feature2twin: np.ndarray, pose: Poses) -> tuple[tuple[float, float], tuple[float, float]]:
+def _tip_offset(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray, prior: np.ndarray,
+                depth_m: float = 0.003, radius_m: float = 0.02) -> np.ndarray:
+    """(3,) cloud vector from the centroid of the twin's tip end that the sensor would see (the last depth_m
+    along the axis) to the tip on the axis, across the axis only: a side view sees one side of a tip."""
+    rel = tw.points - feature2twin[:3, 3]
+    t = rel @ feature2twin[:3, 2]
+    lat = np.linalg.norm(rel - np.outer(t, feature2twin[:3, 2]), axis=1)
+    end = (t > -depth_m) & (lat < radius_m)
+    if end.sum() < 3:
+        return np.zeros(3)
+    seen = camera_weights(similar(T[:3, :3], T[:3, 3]), tw.scene, tw.points[end], tw.normals[end])[0] > 0.3
+    if seen.sum() < 3:
+        return np.zeros(3)
+    c = tw.points[end][seen].mean(0) @ T[:3, :3].T + T[:3, 3]
+    off = prior[:3, 3] - c
+    z = prior[:3, 2]
+    return off - (off @ z) * z
+
+
+def carry_frame(twin2cloud: np.ndarray, feature2twin: np.ndarray, feature_type: str) -> np.ndarray:
+    """The twin's feature frame carried by a similarity or affine (4, 4) twin2cloud, made rigid again: the
+    origin maps as a point; a plane's z as a normal (inverse transpose), an edge's x and z and a vertex's
+    z as directions along the surface."""
+    A, t = twin2cloud[:3, :3], twin2cloud[:3, 3]
+    F = feature2twin
+    origin = A @ F[:3, 3] + t
+    x = A @ F[:3, 0]
+    z = np.linalg.inv(A).T @ F[:3, 2] if feature_type == "plane" else A @ F[:3, 2]
+    z /= np.linalg.norm(z)
+    x = x - (x @ z) * z
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
+    return T
+
+
+def _patch_view(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
     """The twin's feature patch facing the feature's z: its span along the frame's x and y (cloud metres), and
-    the share of each span that the part the sensor would see under `pose` covers."""
+    the share of each span that the part the sensor would see under twin2cloud T (4, 4) covers."""
     lab = tw.label == 1
     face = lab & (tw.normals @ feature2twin[:3, 2] > np.cos(np.radians(30)))
     sel = face if face.sum() >= 10 else lab
@@ -148,6 +193,7 @@ def _patch_view(tw: TwinSample, feature2twin: np.ndarray, pose: Poses) -> tuple[
     pts, nrm = tw.points[sel], tw.normals[sel]
     rel = pts - feature2twin[:3, 3]
     uv = np.stack([rel @ feature2twin[:3, 0], rel @ feature2twin[:3, 1]], 1)
+    pose = similar(T[:3, :3], T[:3, 3])
     seen = camera_weights(pose, tw.scene, pts, nrm)[0] > 0.3
     lo, hi = np.percentile(uv, 1, axis=0), np.percentile(uv, 99, axis=0)
     if seen.sum() >= 10:
@@ -160,37 +206,31 @@ def _patch_view(tw: TwinSample, feature2twin: np.ndarray, pose: Poses) -> tuple[
     return size, share
 
 
-def transfer_labels(tw: TwinSample, global_pose: Poses, local_pose: Poses, prepared: PreparedCloud,
+def transfer_labels(tw: TwinSample, T_global: np.ndarray, T_local: np.ndarray, prepared: PreparedCloud,
                     feature2twin: np.ndarray, extent_twin: float, voxel_m: float) -> np.ndarray:
-    """(N,) int labels for prepared.full: 1 where the nearest twin point (under the local map near the
-    feature, the global map elsewhere) is a feature point within 2 voxels."""
+    """(N,) int labels for prepared.full: 1 where the nearest twin point (under the local map T_local (4, 4)
+    near the feature, the global T_global elsewhere) is a feature point within 2 voxels."""
     labels = np.zeros(len(prepared.full), np.int64)
     lab_pts = tw.points[tw.label == 1]
     if not len(lab_pts):
         return labels
     reach = float(np.linalg.norm(lab_pts - feature2twin[:3, 3], axis=1).max())
     radius = local_radius(extent_twin, tw.size_m)
-    for pose, limit in ((global_pose, None), (local_pose, 1.5 * radius)):
-        Y = (prepared.full - pose.t[0]) @ pose.R[0] / pose.s[0]
+    for T, limit in ((T_global, None), (T_local, 1.5 * radius)):
+        A, t = T[:3, :3], T[:3, 3]
+        scale = float(np.cbrt(abs(np.linalg.det(A))))
+        Y = (prepared.full - t) @ np.linalg.inv(A).T
         r = np.linalg.norm(Y - feature2twin[:3, 3], axis=1)
-        near = np.flatnonzero(r < reach + 3.0 * voxel_m / pose.s[0])
-        d, j = query(tw.tree, Y[near])
-        lab = (tw.label[j] == 1) & (d * pose.s[0] < 2.0 * voxel_m)
+        near = np.flatnonzero(r < reach + 3.0 * voxel_m / scale)
+        _, j = query(tw.tree, Y[near])
+        d = np.linalg.norm(tw.points[j] @ A.T + t - prepared.full[near], axis=1)
+        lab = (tw.label[j] == 1) & (d < 2.0 * voxel_m)
         if limit is None:
             labels[near] = lab
         else:
             inside = r[near] < limit
             labels[near[inside]] = lab[inside]
     return labels
-
-
-def _orthonormal(M: np.ndarray) -> np.ndarray:
-    u, _, vt = np.linalg.svd(M)
-    R = u @ vt
-    if np.linalg.det(R) < 0:
-        u[:, -1] *= -1
-        R = u @ vt
-    return R
 
 
 def _round(x):

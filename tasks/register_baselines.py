@@ -15,16 +15,16 @@ from tasks.register_twin import TwinSample
 
 
 def align_icp(tw: TwinSample, twin, prepared: PreparedCloud, feature2twin, extent_twin, cfg,
-              diag: list[dict[str, Any]]) -> tuple[Poses, Poses]:
+              diag: list[dict[str, Any]]) -> tuple[Poses, np.ndarray]:
     """Point-to-plane ICP from the centroids put together, the twin's axes as they are (no scale)."""
     T = _icp(tw, prepared, _centroid_start(tw, prepared), cfg.voxel_size_m)
     diag.append({"step": "icp", "rotation_deg_from_start": _angle_deg(T[:3, :3])})
     pose = _pose(T)
-    return pose, pose
+    return pose, pose.matrices()[0]
 
 
 def align_fpfh(tw: TwinSample, twin, prepared: PreparedCloud, feature2twin, extent_twin, cfg,
-               diag: list[dict[str, Any]]) -> tuple[Poses, Poses]:
+               diag: list[dict[str, Any]]) -> tuple[Poses, np.ndarray]:
     """Open3D's global registration: FPFH features, RANSAC on feature matches, then point-to-plane ICP, with
     the twin first scaled by the ratio of the clouds' largest spreads (FPFH is not scale invariant)."""
     vox = 2.0 * cfg.voxel_size_m
@@ -44,11 +44,11 @@ def align_fpfh(tw: TwinSample, twin, prepared: PreparedCloud, feature2twin, exte
                  "scale": scale})
     pose = _pose(_icp(tw, prepared, np.asarray(result.transformation), cfg.voxel_size_m, scale))
     pose.s[:] = scale
-    return pose, pose
+    return pose, pose.matrices()[0]
 
 
 def align_paper(tw: TwinSample, twin, prepared: PreparedCloud, feature2twin, extent_twin, cfg,
-                diag: list[dict[str, Any]]) -> tuple[Poses, Poses]:
+                diag: list[dict[str, Any]]) -> tuple[Poses, np.ndarray]:
     """Data preparation (filtered real cloud, the twin's hull point cloud, the real cloud randomly upsampled
     to the twin's point count), coarse point-to-plane ICP, then K-means segmentation of both clouds into
     principal components with each segment scaled and centred on its real counterpart; the feature's
@@ -76,7 +76,7 @@ def align_paper(tw: TwinSample, twin, prepared: PreparedCloud, feature2twin, ext
     local = Poses(np.array([scale]), pose.R.copy(), (scale * (pose.t[0] - c_t) + c_r)[None])
     diag.append({"step": "paper_segments", "k": k, "feature_segment": feat_seg, "segment_scale": scale,
                  "segment_shift_m": float(np.linalg.norm(c_r - c_t))})
-    return pose, local
+    return pose, local.matrices()[0]
 
 
 BASELINES = {"icp": align_icp, "fpfh": align_fpfh, "paper": align_paper}

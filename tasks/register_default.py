@@ -5,6 +5,7 @@ from typing import Any
 
 import numpy as np
 
+from tasks.register_affine import affine_icp, affine_score
 from tasks.register_align import (Poses, Side, agreement, camera_visible, distinct_best, quick_scores, soft_agreement,
                                   two_sided_icp, view_hypotheses, with_flips)
 from tasks.register_prep import PreparedCloud, downsample
@@ -12,15 +13,15 @@ from tasks.register_twin import TwinSample
 
 
 def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndarray, extent_twin: float,
-                  cfg, diag: list[dict[str, Any]]) -> tuple[Poses, Poses]:
-    """(global twin2cloud, feature-neighbourhood twin2cloud) similarity poses; cfg is a RegisterConfig.
+                  cfg, diag: list[dict[str, Any]]) -> tuple[Poses, np.ndarray]:
+    """(global twin2cloud similarity, feature-neighbourhood twin2cloud (4, 4) affine); cfg is a RegisterConfig.
 
     1. every viewing direction of the twin at every roll, scaled to the cloud's silhouette, a few
        coarse ICP steps each on a handful of points, ranked by two-sided agreement;
     2. the best distinct ones at three scales, coarse two-sided ICP;
     3. the best few plus the half-turns of the best (symmetric twins), fine ICP, chosen by a sharp
        two-sided score with a small preference for poses under which the sensor sees the feature;
-    4. the feature's neighbourhood refined on its own.
+    4. the feature's neighbourhood refined on its own, affinely (the real object's other proportions).
     """
     rng = np.random.default_rng(cfg.seed)
     vox = cfg.voxel_size_m
@@ -55,10 +56,9 @@ def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndar
                  "feature_seen": [float(x) for x in seen], "chosen": best,
                  "scale": float(fine.s[best])})
     global_pose = fine.take(best)
-    local_pose = global_pose
-    if cfg.local_refine:
-        local_pose = _local_refine(global_pose, tw, prepared, feature2twin, extent_twin, vox, diag)
-    return global_pose, local_pose
+    if not cfg.local_refine:
+        return global_pose, global_pose.matrices()[0]
+    return global_pose, _local_refine(global_pose, tw, prepared, feature2twin, extent_twin, vox, cfg, diag)
 
 
 def feature_visibility(poses: Poses, tw: TwinSample) -> np.ndarray:
@@ -69,28 +69,35 @@ def feature_visibility(poses: Poses, tw: TwinSample) -> np.ndarray:
 
 
 def _local_refine(pose: Poses, tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndarray,
-                  extent_twin: float, vox: float, diag: list[dict[str, Any]]) -> Poses:
-    """Re-fit the feature's neighbourhood alone (similarity, held near the global pose)."""
+                  extent_twin: float, vox: float, cfg, diag: list[dict[str, Any]]) -> np.ndarray:
+    """(4, 4) twin2cloud for the feature's neighbourhood: an affine two-sided ICP of that neighbourhood alone,
+    held near the global similarity, kept when it agrees better with the real points there."""
+    T = pose.matrices()[0]
     radius = local_radius(extent_twin, tw.size_m)
     centre = feature2twin[:3, 3]
     near_t = np.linalg.norm(tw.points - centre, axis=1) < radius
-    centre_c = pose.s[0] * pose.R[0] @ centre + pose.t[0]
+    centre_c = T[:3, :3] @ centre + T[:3, 3]
     near_c = np.linalg.norm(prepared.points - centre_c, axis=1) < pose.s[0] * radius + 2 * vox
     if near_t.sum() < 30 or near_c.sum() < 30:
         diag.append({"step": "local_refine", "skipped": "too few points near the feature",
                      "twin_points": int(near_t.sum()), "cloud_points": int(near_c.sum())})
-        return pose
+        return T
     twin_l = Side.of(tw.points[near_t], tw.normals[near_t])
     cloud_l = Side.of(prepared.points[near_c], prepared.normals[near_c])
-    local = two_sided_icp(pose, twin_l, tw.scene, cloud_l, list(np.geomspace(0.3 * pose.s[0] * radius, 1.0 * vox, 8)),
-                          prior=pose, prior_weight=1e-4)
-    f0, c0, _ = agreement(pose, twin_l, tw.scene, cloud_l, 1.5 * vox)
-    f1, c1, _ = agreement(local, twin_l, tw.scene, cloud_l, 1.5 * vox)
-    better = float(f1[0] * c1[0]) >= float(f0[0] * c0[0])
+    sigmas = list(np.geomspace(0.3 * pose.s[0] * radius, 1.0 * vox, 8))
+    A, t = affine_icp(T[:3, :3], T[:3, 3], twin_l, tw.scene, cloud_l, sigmas, T[:3, :3], cfg.local_stiffness)
+    before = affine_score(T[:3, :3], T[:3, 3], twin_l, tw.scene, cloud_l, 0.8 * vox)
+    after = affine_score(A, t, twin_l, tw.scene, cloud_l, 0.8 * vox)
+    better = after >= before
+    stretch = np.linalg.svd(A @ np.linalg.inv(T[:3, :3]), compute_uv=False)
     diag.append({"step": "local_refine", "twin_points": int(near_t.sum()), "cloud_points": int(near_c.sum()),
-                 "score_before": float(f0[0] * c0[0]), "score_after": float(f1[0] * c1[0]), "kept": better,
-                 "scale": float(local.s[0])})
-    return local if better else pose
+                 "score_before": before, "score_after": after, "kept": bool(better),
+                 "stretch": [float(v) for v in stretch]})
+    if not better:
+        return T
+    L = np.eye(4)
+    L[:3, :3], L[:3, 3] = A, t
+    return L
 
 
 def local_radius(extent_twin: float, size_m: float) -> float:
