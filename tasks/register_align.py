@@ -10,8 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 from scipy.spatial import cKDTree
+
+from tasks.lazy import lazy_import
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
 @dataclass
@@ -32,6 +35,10 @@ class Poses:
     def take(self, idx) -> "Poses":
         idx = np.atleast_1d(idx)
         return Poses(self.s[idx].copy(), self.R[idx].copy(), self.t[idx].copy())
+
+    def concat(self, other: "Poses") -> "Poses":
+        return Poses(np.concatenate([self.s, other.s]), np.concatenate([self.R, other.R]),
+                     np.concatenate([self.t, other.t]))
 
 
 @dataclass(frozen=True)
@@ -78,28 +85,6 @@ def view_hypotheses(twin: Side, scene, cloud: Side, n_views: int, n_rolls: int) 
             t_all.append(q_mean - s * R @ m)
             view_of.append(k)
     return Poses(np.array(s_all), np.array(R_all), np.array(t_all)), np.array(view_of), vis
-
-
-def quick_scores(poses: Poses, view_of: np.ndarray, vis: np.ndarray, twin: Side, cloud: Side, sigma_m: float,
-                 n_twin: int = 100, n_cloud: int = 80) -> np.ndarray:
-    """(H,) cheap two-sided agreement in [0, 1]: soft inlier ratios of a few real points and of a few
-    twin points that the pose's viewing direction sees."""
-    rng = np.random.default_rng(0)
-    H = len(poses.s)
-    picks = np.zeros((vis.shape[0], n_twin), np.int64)
-    for k in range(vis.shape[0]):
-        idx = np.flatnonzero(vis[k])
-        if len(idx):
-            picks[k] = idx[rng.integers(0, len(idx), n_twin)]
-    tp = twin.points[picks[view_of]]                                               # (H, n_twin, 3)
-    X = poses.s[:, None, None] * np.matmul(tp, poses.R.transpose(0, 2, 1)) + poses.t[:, None]
-    d1, _ = query(cloud.tree, X.reshape(-1, 3))
-    cover = np.exp(-0.5 * (d1.reshape(H, -1) / sigma_m) ** 2).mean(1)
-    cp = cloud.points[rng.choice(len(cloud.points), min(n_cloud, len(cloud.points)), replace=False)]
-    Y = np.matmul(cp[None] - poses.t[:, None], poses.R) / poses.s[:, None, None]
-    d2, _ = query(twin.tree, Y.reshape(-1, 3))
-    fit = np.exp(-0.5 * (d2.reshape(H, -1) * poses.s[:, None] / sigma_m) ** 2).mean(1)
-    return fit * cover
 
 
 def soft_agreement(poses: Poses, twin: Side, scene, cloud: Side, sigma_m: float) -> np.ndarray:

@@ -6,8 +6,8 @@ from typing import Any
 import numpy as np
 
 from tasks.register_affine import affine_icp, affine_score
-from tasks.register_align import (Poses, Side, agreement, camera_visible, distinct_best, quick_scores, soft_agreement,
-                                  two_sided_icp, view_hypotheses, with_flips)
+from tasks.register_align import (Poses, Side, camera_visible, distinct_best, soft_agreement, two_sided_icp,
+                                  view_hypotheses, with_flips)
 from tasks.register_prep import PreparedCloud, downsample
 from tasks.register_twin import TwinSample
 
@@ -45,9 +45,8 @@ def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndar
     diag.append({"step": "coarse", "hypotheses": int(len(hyps.s)), "refined": int(len(cand.s)),
                  "best_score": float(coarse_score.max()), "scores": [float(x) for x in np.sort(coarse_score)[::-1]]})
     final_idx = distinct_best(cand, coarse_score, cfg.n_finalists, 10.0)
-    finalists = cand.take(final_idx)
-    finalists = Poses(*(np.concatenate([a, b]) for a, b in zip(
-        (finalists.s, finalists.R, finalists.t), (lambda f: (f.s[1:], f.R[1:], f.t[1:]))(with_flips(finalists.take(0), tw.points)))))
+    flips = with_flips(cand.take(final_idx[0]), tw.points).take(np.arange(1, 4))   # the best's three half-turns
+    finalists = cand.take(final_idx).concat(flips)
     fine = two_sided_icp(finalists, twin_f, tw.scene, cloud_f, list(np.geomspace(6.0 * vox, 1.2 * vox, 8)))
     fine_score = soft_agreement(fine, twin_f, tw.scene, cloud_f, 0.8 * vox)
     seen = feature_visibility(fine, tw)

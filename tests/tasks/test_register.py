@@ -149,3 +149,23 @@ def test_twin_frame_is_completed_from_a_one_sided_patch(category, key):
     assert np.linalg.norm(T[:3, 3] - gt[:3, 3]) < 0.003
     assert np.degrees(np.arccos(np.clip(T[:3, 2] @ gt[:3, 2], -1, 1))) < 3.0
     assert len(region) >= 3 and np.linalg.norm(region.mean(0) - gt[:3, 3]) < max(0.02, extent)
+
+
+def test_frames_carried_by_an_affine_map_keep_normals_normal():
+    from tasks.register import carry_frame
+    rng = np.random.default_rng(9)
+    A = np.diag([1.3, 0.8, 1.1]) @ np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    if np.linalg.det(A) < 0:
+        A[:, 0] *= -1
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = A, [0.1, -0.2, 0.5]
+    F = np.eye(4)
+    F[:3, 3] = [0.01, 0.02, 0.03]
+    carried = carry_frame(M, F, "plane")
+    for tangent in (F[:3, 0], F[:3, 1]):                               # the plane's directions stay in the plane
+        assert abs((A @ tangent) @ carried[:3, 2]) < 1e-9
+    np.testing.assert_allclose(carried[:3, 3], A @ F[:3, 3] + M[:3, 3])
+    R = carried[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    edge = carry_frame(M, F, "edge")
+    np.testing.assert_allclose(edge[:3, 0], A @ F[:3, 0] / np.linalg.norm(A @ F[:3, 0]), atol=1e-9)
