@@ -167,5 +167,6 @@ def test_frames_carried_by_an_affine_map_keep_normals_normal():
     np.testing.assert_allclose(carried[:3, 3], A @ F[:3, 3] + M[:3, 3])
     R = carried[:3, :3]
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
-    edge = carry_frame(M, F, "edge")
-    np.testing.assert_allclose(edge[:3, 0], A @ F[:3, 0] / np.linalg.norm(A @ F[:3, 0]), atol=1e-9)
+    edge = carry_frame(M, F, "edge")                                  # an edge's z is a direction along the blade
+    np.testing.assert_allclose(edge[:3, 2], A @ F[:3, 2] / np.linalg.norm(A @ F[:3, 2]), atol=1e-9)
+    assert edge[:3, 0] @ (A @ F[:3, 0]) > 0.9 * np.linalg.norm(A @ F[:3, 0]) * 0.9
