@@ -77,6 +77,12 @@ def main(argv: list[str] | None = None) -> int:
     summary = {m: _summary([r for _, r in rows.get(("seen", m), [])]) for m in methods}
     d = summary.get("default", _summary([]))
     print(_goal_lines(rows, d, summary.get("icp"), seconds_50k))
+    good = [r for _, r in rows.get(("seen", "default"), []) if r["ok"]]
+    if good:
+        fit = np.array([r["fitness"] for r in good])
+        cov = np.array([r["coverage"] for r in good])
+        print(f"default's successes: fitness 1st/5th percentile {np.percentile(fit, 1):.2f}/{np.percentile(fit, 5):.2f}, "
+              f"coverage {np.percentile(cov, 1):.2f}/{np.percentile(cov, 5):.2f}")
     if hidden_summary:
         print(f"feature hidden from the sensor: default success {hidden_summary['hidden']:.2f} over "
               f"{hidden_summary['n_hidden']} views; feature seen in random views: {hidden_summary['seen']:.2f} over "
@@ -163,14 +169,18 @@ def _run(job):
     try:
         reg = register(twin, cloud, RegisterConfig(method=method))
         frame = fit_frame(reg, ftype, FrameConfig())
+        coverage = next((d["coverage"] for d in reg.diagnostics if d.get("step") == "agreement"), float("nan"))
+        fitness = reg.fitness
         F = frame.matrix()
         pos = float(np.linalg.norm(F[:3, 3] - G[:3, 3]))
         ang = float(np.degrees(np.arccos(np.clip(F[:3, 2] @ G[:3, 2], -1.0, 1.0))))
         error = ""
     except Exception as exc:                          # a refusal (fitness floor) counts as a failure
         pos, ang, error = 1.0, 180.0, type(exc).__name__     # counted as 1 m and 180 deg off
+        fitness = coverage = float("nan")
     return {"ok": pos <= tol and ang <= 10.0, "pos": pos, "ang": ang, "cpu": time.process_time() - t_cpu,
-            "wall": time.perf_counter() - t_wall, "error": error, "seen": seen, "n": len(cloud.points)}
+            "wall": time.perf_counter() - t_wall, "error": error, "seen": seen, "n": len(cloud.points),
+            "fitness": fitness, "coverage": coverage}
 
 
 def _table(rows, methods, cases) -> None:

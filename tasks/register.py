@@ -34,7 +34,8 @@ class RegisterConfig(BaseModel):
     voxel_size_m: float = Field(0.0025, gt=0.0)      # working resolution; other tolerances are multiples of it
     min_points: int = Field(200, ge=10)              # fewer finite points than this is an error
     flat_tolerance_m: float = Field(2e-4, ge=0.0)    # a cloud thinner than this in every direction is flat
-    min_fitness: float = Field(0.3, ge=0.0, le=1.0)  # fraction of real points the twin explains, below: error
+    min_fitness: float = Field(0.5, ge=0.0, le=1.0)  # share of real points the aligned twin explains, below: error
+    min_coverage: float = Field(0.5, ge=0.0, le=1.0)  # share of the twin's sensor-facing surface the cloud shows
     n_views: int = Field(32, ge=4)                   # viewing directions tried for the coarse hypotheses
     n_rolls: int = Field(10, ge=1)                   # rolls per viewing direction
     n_candidates: int = Field(6, ge=1)               # hypotheses refined by coarse ICP
@@ -94,7 +95,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     """Align `twin` (twin frame) to `cloud` (sensor frame, or cfg.sensor2cloud) and label the feature's real points.
 
     Raises PipelineError when the cloud has too few points, is flat, or the best alignment explains
-    less than cfg.min_fitness of the real points.
+    less than cfg.min_fitness of the real points or shows less than cfg.min_coverage of the twin's
+    surface that faces the sensor (another object, or the tool hidden in clutter).
     """
     sensor2cloud = np.eye(4) if cfg.sensor2cloud is None else np.asarray(cfg.sensor2cloud, np.float64)
     cloud2sensor = np.linalg.inv(sensor2cloud)
@@ -123,8 +125,14 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
                  "scale": float(global_pose.s[0])})
     if fitness < cfg.min_fitness:
         raise PipelineError(f"register: fitness {fitness:.2f} < min_fitness {cfg.min_fitness:.2f} (share of real "
-                            f"points within {3 * cfg.voxel_size_m * 1000:.1f} mm of the aligned twin); check that "
-                            f"the cloud shows the tool named in the task, or try a larger voxel_size_m")
+                            f"points within {3 * cfg.voxel_size_m * 1000:.1f} mm of the aligned twin); crop the cloud "
+                            f"to the tool named in the task (a table or other objects left in it count against the "
+                            f"fit), or lower min_fitness")
+    if coverage < cfg.min_coverage:
+        raise PipelineError(f"register: coverage {coverage:.2f} < min_coverage {cfg.min_coverage:.2f} (share of the "
+                            f"aligned twin's surface facing the sensor that the cloud shows within "
+                            f"{3 * cfg.voxel_size_m * 1000:.1f} mm); check that the cloud shows the tool named in the "
+                            f"task, or lower min_coverage")
     T_global = global_pose.matrices()[0]
     T_local = np.asarray(local_map, np.float64)
     labels = transfer_labels(tw, T_global, T_local, prepared, feature2twin, extent_twin, cfg.voxel_size_m)

@@ -112,9 +112,17 @@ def test_bad_clouds_and_weak_fits_are_refused_with_the_value_named(mug_case):
         register(twin, PointCloud(np.concatenate([cloud, blob])), RegisterConfig(min_fitness=0.9))
 
 
+def test_a_cloud_of_another_tool_is_refused():
+    twin = twin_feature_from_shape(shapes.make_object("mug"), "opening")
+    knife = shapes.make_object("knife", shapes.sample_params("knife", np.random.default_rng(1), (0.9, 1.1), 0.2))
+    cloud, _ = _capture(knife, "cutting_edge", 1)
+    with pytest.raises(PipelineError, match=r"(fitness|coverage) 0\.[0-4]\d < min_(fitness|coverage) 0\.50"):
+        register(twin, cloud, RegisterConfig())
+
+
 def test_baseline_methods_run_and_say_which_they_are(mug_case):
     twin, cloud, _, _ = mug_case
-    reg = register(twin, cloud, RegisterConfig(method="icp", min_fitness=0.0))   # plain ICP often fails here
+    reg = register(twin, cloud, RegisterConfig(method="icp", min_fitness=0.0, min_coverage=0.0))   # it often fails
     assert reg.method == "icp" and reg.transforms["twin2cloud"].shape == (4, 4)
 
 
