@@ -141,7 +141,7 @@ def _edge(pts, every, prior, extent, cfg):
     y0 = np.cross(z0, x0)
     rel = every - o0
     tau, zeta, eta = rel @ x0, rel @ z0, rel @ y0
-    half = max(extent, 0.02)             # the real edge may be much longer than the twin's
+    half = max(1.6 * extent, 0.02)       # the real edge may be much longer than the twin's, the prior off along it
     near = (np.abs(eta) < cfg.edge_band_m) & (np.abs(tau) < half) & (np.abs(zeta) < cfg.edge_depth_m)
     if near.sum() < cfg.min_points:
         return prior, 0.0, 0.5, int(near.sum()), float(extent)
