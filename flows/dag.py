@@ -121,7 +121,8 @@ REGISTER = Stage(
     name="register", run=_run_register, outputs={"registration": register_mod.Registration},
     inputs=("reconstruct.twin_feature", "input.cloud"), config=register_mod.RegisterConfig,
     reads=("real_object.sensor_pose",),
-    code=("tasks.register", "tasks.register_align", "tasks.register_prep", "tasks.register_twin"),
+    code=("tasks.register", "tasks.register_align", "tasks.register_prep", "tasks.register_twin",
+          "tasks.register_default", "tasks.register_baselines", "tasks.register_twin_frame", "tasks.register_affine"),
     doc="twin + real cloud -> twin2cloud transforms, fitness, RMSE, the labelled real cloud")
 
 
