@@ -14,8 +14,7 @@ from typing import Iterable, Optional
 
 from tasks.artifacts import TaskSpec
 
-QUADRANT_LABELS = ("upper_left", "upper_right", "lower_left", "lower_right")
-NOT_RECOGNIZED = "not_recognized"
+from tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS   # one closed label set for every backend
 
 # The paper's worked example, given to the model as the one demonstration of the expected answer.
 PAPER_EXAMPLE_REQUEST = "please put a nail in the wall"
