@@ -16,14 +16,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tasks.artifacts import TaskSpec  # noqa: E402
 from tasks.detect import DetectConfig, detect  # noqa: E402
-from tasks.models.depth_lift import tool_mesh  # noqa: E402
-from tasks.models.procedural import raycasting_scene  # noqa: E402
+from tasks.ground_truth import lifted_point_precision, mask_iou  # noqa: E402
 from tasks.reconstruct import ReconstructConfig, reconstruct  # noqa: E402
 from tasks.score import ScoreConfig, score  # noqa: E402
 from tasks.segment import SegmentConfig, segment  # noqa: E402
@@ -48,18 +46,6 @@ def task_spec(task_id, tool, target, feature_key, feature_type, query) -> TaskSp
                     image_prompt="", detection_query=f"Where is '{query}' in the image?")
 
 
-def point_precision(twins, feature) -> float:
-    """Fraction of the feature points (twin frame) whose nearest tool triangle is on the feature part."""
-    tool2scene = np.asarray(twins.scene.tool2scene)
-    pts = feature.feature_points @ tool2scene[:3, :3].T + tool2scene[:3, 3]
-    v, f = tool_mesh(twins)
-    mesh = twins.scene_mesh
-    on_tool = np.isin(mesh.part, twins.scene.tool_parts)
-    face_part = mesh.part[mesh.faces[np.all(on_tool[mesh.faces], axis=1)][:, 0]]
-    hit = raycasting_scene(v, f).compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))
-    return float(np.mean(face_part[hit["primitive_ids"].numpy().astype(np.int64)] == twins.scene.feature_part))
-
-
 def run_one(spec: TaskSpec, seed: int, size: int) -> dict:
     t = {}
     t0 = time.perf_counter()
@@ -80,11 +66,11 @@ def run_one(spec: TaskSpec, seed: int, size: int) -> dict:
     i = scores.chosen
     gt = twins.views[i].part_id == twins.scene.feature_part
     m = masks.masks[i]
-    iou = float((m & gt).sum() / max((m | gt).sum(), 1))
-    best_iou = max(float((mm & g).sum() / max((mm | g).sum(), 1))
+    iou = mask_iou(m, gt)
+    best_iou = max(mask_iou(mm, g)
                    for mm, g in ((mm, v.part_id == twins.scene.feature_part)
                                  for mm, v in zip(masks.masks, twins.views)) if mm is not None)
-    return {"iou": iou, "best_iou": best_iou, "precision": point_precision(twins, feat), "times": t,
+    return {"iou": iou, "best_iou": best_iou, "precision": lifted_point_precision(twins, feat), "times": t,
             "boxes": sum(b.box_xyxy is not None for b in dets.boxes), "chosen": i}
 
 

@@ -24,6 +24,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from tasks.ground_truth import frame_matrix  # noqa: E402  (after the repo is on sys.path)
 REAL_DIR = ROOT / ".." / "shared" / "data" / "real"
 METHODS = ("icp", "fpfh", "paper", "default")
 FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "screwdriver": ["tip"],
@@ -140,23 +141,23 @@ def real_mesh_truth(name: str, key: str):
         face = v[v[:, 0] < x_min + 0.0015]
         c = np.array([x_min, 0.5 * (face[:, 1].min() + face[:, 1].max()), 0.5 * (face[:, 2].min() + face[:, 2].max())])
         extent = float(max(np.ptp(face[:, 1]), np.ptp(face[:, 2])))
-        return mesh, _frame(c, [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]), extent, "plane"
+        return mesh, frame_matrix(c, [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]), extent, "plane"
     if name.startswith("mug"):
         if key == "opening":
             ring = v[v[:, 2] > v[:, 2].max() - 0.002]
             cx, cy, r = _circle(ring[:, :2])
-            return mesh, _frame([cx, cy, v[:, 2].max()], [0, 0, 1.0], [1.0, 0, 0]), 2 * r, "plane"
+            return mesh, frame_matrix([cx, cy, v[:, 2].max()], [0, 0, 1.0], [1.0, 0, 0]), 2 * r, "plane"
         foot = v[v[:, 2] < v[:, 2].min() + 0.002]
         rim = v[v[:, 2] > v[:, 2].max() - 0.002]
         cx, cy, _ = _circle(rim[:, :2])             # the axis; the footprint's centre lies under it
         r = float(np.percentile(np.hypot(foot[:, 0] - cx, foot[:, 1] - cy), 98))
-        return mesh, _frame([cx, cy, v[:, 2].min()], [0, 0, -1.0], [1.0, 0, 0]), 2 * r, "plane"
+        return mesh, frame_matrix([cx, cy, v[:, 2].min()], [0, 0, -1.0], [1.0, 0, 0]), 2 * r, "plane"
     # salt shaker: one shaker standing on z = 0, its cap's slightly domed top facing +z; the plane
     # touches the dome's apex, as the other real features' planes touch their outermost points
     top = v[v[:, 2] > v[:, 2].max() - 0.004]
     c = 0.5 * (v[:, :2].max(0) + v[:, :2].min(0))
     extent = float(2 * np.percentile(np.hypot(top[:, 0] - c[0], top[:, 1] - c[1]), 95))
-    return mesh, _frame([c[0], c[1], v[:, 2].max()], [0, 0, 1.0], [1.0, 0, 0]), extent, "plane"
+    return mesh, frame_matrix([c[0], c[1], v[:, 2].max()], [0, 0, 1.0], [1.0, 0, 0]), extent, "plane"
 
 
 def _run(job):
@@ -253,15 +254,6 @@ def _time_50k(target: int = 50000, repeats: int = 3) -> tuple[float, float]:
         sizes.append(len(cloud.points))
         print(f"  50k timing {cat:12s} {len(cloud.points):6d} points: {per_cat[-1]:.2f} s")
     return float(np.median(per_cat)), float(np.median(sizes))
-
-
-def _frame(origin, z, x) -> np.ndarray:
-    z = np.asarray(z, float) / np.linalg.norm(z)
-    x = np.asarray(x, float) - z * (np.asarray(x, float) @ z)
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T
 
 
 def _circle(xy: np.ndarray) -> tuple[float, float, float]:

@@ -20,5 +20,3 @@ def twins_for(tool: str, target: str, feature_key: str, seed: int = 0, size: int
     return make_twins(spec_for(tool, target, feature_key), TwinConfig(seed=seed, image_size_px=size))
 
 
-def iou(a, b) -> float:
-    return float((a & b).sum() / max((a | b).sum(), 1))

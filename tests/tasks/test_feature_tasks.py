@@ -5,20 +5,16 @@ and at least 95% of the lifted points must lie on that part.
 """
 from pathlib import Path
 
-import numpy as np
-import open3d as o3d
 import pytest
 import yaml
 
 from tasks.artifacts import TaskSpec
 from tasks.detect import DetectConfig, detect
-from tasks.models.depth_lift import tool_mesh
-from tasks.models.procedural import raycasting_scene
+from tasks.ground_truth import lifted_point_precision, mask_iou as iou
 from tasks.reconstruct import ReconstructConfig, reconstruct
 from tasks.score import ScoreConfig, score
 from tasks.segment import SegmentConfig, segment
 from tasks.twin import TwinConfig, make_twins
-from tests.tasks.feature_fixtures import iou
 
 KNOWLEDGE = Path(__file__).resolve().parents[2] / "configs" / "knowledge"
 
@@ -46,14 +42,7 @@ def test_knowledge_base_task_finds_its_feature_on_the_twin(task):
     fp = twins.scene.feature_part
     chosen = twins.views[scores.chosen]
     assert iou(masks.masks[scores.chosen], chosen.part_id == fp) >= 0.7
-    T = np.asarray(twins.scene.tool2scene)
-    pts = feat.feature_points @ T[:3, :3].T + T[:3, 3]
-    v, f = tool_mesh(twins)
-    mesh = twins.scene_mesh
-    on_tool = np.isin(mesh.part, twins.scene.tool_parts)
-    face_part = mesh.part[mesh.faces[np.all(on_tool[mesh.faces], axis=1)][:, 0]]
-    prim = raycasting_scene(v, f).compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))["primitive_ids"]
-    assert np.mean(face_part[prim.numpy().astype(np.int64)] == fp) >= 0.95
+    assert lifted_point_precision(twins, feat) >= 0.95
 
 
 def test_the_knowledge_base_is_present():

@@ -9,16 +9,8 @@ from flows.errors import ConfigError, PipelineError
 from tasks.artifacts import PointCloud
 from tasks.frame import FrameConfig, fit_frame
 from tasks.frame_picture import frame_picture
+from tasks.ground_truth import frame_matrix
 from tasks.register import Registration
-
-
-def _frame(origin, z, x) -> np.ndarray:
-    z = np.asarray(z, float) / np.linalg.norm(z)
-    x = np.asarray(x, float) - z * (np.asarray(x, float) @ z)
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T
 
 
 def _rot(axis, deg) -> np.ndarray:
@@ -47,7 +39,7 @@ def _angle(a, b) -> float:
 
 def test_plane_refit_recovers_normal_and_centre_from_a_prior_off_by_8_deg_and_4_mm():
     rng = np.random.default_rng(0)
-    truth = _frame([0.02, -0.01, 0.5], [0.2, -0.3, -1.0], [1, 0, 0])
+    truth = frame_matrix([0.02, -0.01, 0.5], [0.2, -0.3, -1.0], [1, 0, 0])
     face, face_n = _disk(truth, 0.02, 800, rng)
     side = rng.normal(0, 1, (300, 3)) * [0.02, 0.02, 0.0]           # a rim wall behind the face, labelled too
     side = side / np.linalg.norm(side, axis=1, keepdims=True) * 0.02 - [0, 0, 0.004] * rng.random((300, 1))
@@ -72,7 +64,7 @@ def test_plane_refit_recovers_normal_and_centre_from_a_prior_off_by_8_deg_and_4_
 
 def test_plane_origin_sits_on_the_outermost_layer_of_a_recessed_bottom():
     rng = np.random.default_rng(1)
-    truth = _frame([0.0, 0.0, 0.4], [0, 0, -1.0], [1, 0, 0])       # a mug bottom facing the sensor
+    truth = frame_matrix([0.0, 0.0, 0.4], [0, 0, -1.0], [1, 0, 0])       # a mug bottom facing the sensor
     ring_r = np.sqrt(rng.uniform(0.025 ** 2, 0.035 ** 2, 500))
     a = rng.uniform(0, 2 * np.pi, 500)
     ring = np.stack([ring_r * np.cos(a), ring_r * np.sin(a), rng.normal(0, 0.0005, 500)], 1)
@@ -89,7 +81,7 @@ def test_plane_origin_sits_on_the_outermost_layer_of_a_recessed_bottom():
 
 def test_edge_refit_finds_the_midpoint_of_a_blade_longer_than_the_twin_said():
     rng = np.random.default_rng(2)
-    truth = _frame([0.0, 0.0, 0.5], [0, 1.0, 0], [1.0, 0, 0])       # edge along x, z from spine to edge
+    truth = frame_matrix([0.0, 0.0, 0.5], [0, 1.0, 0], [1.0, 0, 0])       # edge along x, z from spine to edge
     n = 3000
     x = rng.uniform(-0.06, 0.06, n)
     h = rng.uniform(0.0, 0.03, n)                                   # blade height above the edge
@@ -106,7 +98,7 @@ def test_edge_refit_finds_the_midpoint_of_a_blade_longer_than_the_twin_said():
 
 def test_vertex_refit_slides_along_the_axis_to_the_real_tip():
     rng = np.random.default_rng(3)
-    truth = _frame([0.01, 0.02, 0.45], [1.0, 0.2, 0.1], [0, 1.0, 0])
+    truth = frame_matrix([0.01, 0.02, 0.45], [1.0, 0.2, 0.1], [0, 1.0, 0])
     t = rng.uniform(-0.1, 0.0, 2000)
     a = rng.uniform(0, np.pi, 2000)                                  # the half of a 3 mm shaft the sensor sees
     local = np.stack([0.003 * np.cos(a), 0.003 * np.sin(a), t], 1)
@@ -120,7 +112,7 @@ def test_vertex_refit_slides_along_the_axis_to_the_real_tip():
 
 
 def test_too_few_labelled_points_gives_the_prior_with_low_confidence():
-    prior = _frame([0, 0, 0.5], [0, 0, -1.0], [1, 0, 0])
+    prior = frame_matrix([0, 0, 0.5], [0, 0, -1.0], [1, 0, 0])
     pts = np.random.default_rng(4).uniform(-0.05, 0.05, (200, 3)) + [0, 0, 0.5]
     frame = fit_frame(_registration(pts, None, np.zeros(200), prior), "plane", FrameConfig())
     np.testing.assert_allclose(frame.matrix(), prior, atol=1e-12)
@@ -128,7 +120,7 @@ def test_too_few_labelled_points_gives_the_prior_with_low_confidence():
 
 
 def test_errors_name_the_bad_value():
-    prior = _frame([0, 0, 0.5], [0, 0, -1.0], [1, 0, 0])
+    prior = frame_matrix([0, 0, 0.5], [0, 0, -1.0], [1, 0, 0])
     reg = _registration(np.zeros((3, 3)) + [0, 0, 0.5], None, np.ones(3), prior)
     with pytest.raises(ConfigError, match="'corner'"):
         fit_frame(reg, "corner", FrameConfig())
@@ -139,7 +131,7 @@ def test_errors_name_the_bad_value():
 
 def test_picture_shows_both_views_with_feature_points_and_is_deterministic():
     rng = np.random.default_rng(5)
-    truth = _frame([0.0, 0.0, 0.5], [0, 0, -1.0], [1, 0, 0])
+    truth = frame_matrix([0.0, 0.0, 0.5], [0, 0, -1.0], [1, 0, 0])
     face, face_n = _disk(truth, 0.02, 500, rng)
     body = rng.uniform(-0.04, 0.04, (2000, 3)) * [1, 1, 0.2] + [0, 0, 0.52]
     pts = np.concatenate([face, body])

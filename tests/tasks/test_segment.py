@@ -6,7 +6,8 @@ from tasks.artifacts import Camera, Detections, TwinScene, TwinSet, TwinView, Vi
 from tasks.detect import DetectConfig, detect
 from tasks.models.grabcut import GrabCutSegmenter
 from tasks.segment import SegmentConfig, segment
-from tests.tasks.feature_fixtures import iou, spec_for, twins_for
+from tasks.ground_truth import mask_iou as iou
+from tests.tasks.feature_fixtures import spec_for, twins_for
 
 
 def _synthetic(n_views=4):
