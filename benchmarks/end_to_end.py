@@ -30,8 +30,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
 
-    from flows import api
-    from flows.store import ArtifactStore
+    from twinframe.flows import api
+    from twinframe.flows.engine.store import ArtifactStore
 
     store = ArtifactStore(Path(tempfile.mkdtemp(prefix="twinframe-e2e-")))
     rows, ok = [], []

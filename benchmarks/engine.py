@@ -22,7 +22,7 @@ sys.path.insert(0, str(REPO))
 
 def timed_cli(args: list[str], env: dict) -> tuple[float, dict]:
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "flows.cli", *args, "--json"], cwd=REPO, env=env,
+    r = subprocess.run([sys.executable, "-m", "twinframe.flows.cli.main", *args, "--json"], cwd=REPO, env=env,
                        capture_output=True, text=True)
     dt = time.perf_counter() - t0
     if r.returncode != 0:
@@ -32,7 +32,7 @@ def timed_cli(args: list[str], env: dict) -> tuple[float, dict]:
 
 BARE = textwrap.dedent("""
     import sys
-    from flows import prefect_env
+    from twinframe.flows.engine import prefect_env
     prefect_env.configure("server", int(sys.argv[2]))
     from prefect import flow, task
     from prefect.cache_policies import NO_CACHE
@@ -54,8 +54,10 @@ def main() -> None:
     ap.add_argument("--port", type=int, default=4200)
     args = ap.parse_args()
 
-    from flows import api, prefect_env
-    from flows.runner import Run
+    from twinframe.flows import api
+
+    from twinframe.flows.engine import prefect_env
+    from twinframe.flows.engine.runner import Run
 
     store_dir = Path(tempfile.mkdtemp(prefix="twinframe-bench-"))
     env = dict(os.environ, TWINFRAME_STORE=str(store_dir))

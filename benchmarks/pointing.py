@@ -25,13 +25,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hardware.arm_model import load_arm_model  # noqa: E402
-from hardware.camera import decode_image  # noqa: E402
-from hardware.dispatch import DispatchConfig, dispatch  # noqa: E402
-from tasks.models.colour_quadrant import ColourQuadrant  # noqa: E402
-from tasks.motion import MotionConfig, plan_to_point  # noqa: E402
-from tasks.wheel import QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_centroid  # noqa: E402
-from tasks.wheel_images import jpeg_bytes, random_params, render_wheel  # noqa: E402
+from twinframe.hardware.arm.model import load_arm_model  # noqa: E402
+from twinframe.hardware.camera import decode_image  # noqa: E402
+from twinframe.hardware.dispatch import DispatchConfig, dispatch  # noqa: E402
+from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant  # noqa: E402
+from twinframe.tasks.motion import MotionConfig, plan_to_point  # noqa: E402
+from twinframe.tasks.wheel import QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_centroid  # noqa: E402
+from twinframe.tasks.simulate.wheel_images import jpeg_bytes, random_params, render_wheel  # noqa: E402
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from tasks.ground_truth import frame_matrix  # noqa: E402  (after the repo is on sys.path)
+from twinframe.tasks.simulate.ground_truth import frame_matrix  # noqa: E402  (after the repo is on sys.path)
 REAL_DIR = ROOT / ".." / "shared" / "data" / "real"
 METHODS = ("icp", "fpfh", "paper", "default")
 FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "screwdriver": ["tip"],
@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def make_case(kind: str, name: str, key: str, index: int, views: str, resolution=(640, 480)):
     """(twin, cloud, feature2cloud ground truth (4, 4), tolerance m, feature type, feature seen)."""
-    from tasks import shapes
-    from tasks.capture import (CaptureConfig, feature_samples, look_at_object2camera, simulate_capture,
+    from twinframe.tasks.shapes import catalog as shapes
+    from twinframe.tasks.simulate.capture import (CaptureConfig, feature_samples, look_at_object2camera, simulate_capture,
                                twin_feature_from_shape, visible_fraction)
     import open3d as o3d
 
@@ -162,8 +162,8 @@ def real_mesh_truth(name: str, key: str):
 
 def _run(job):
     (kind, name, key, index, views), method = job
-    from tasks.frame import FrameConfig, fit_frame
-    from tasks.register import RegisterConfig, register
+    from twinframe.tasks.frame import FrameConfig, fit_frame
+    from twinframe.tasks.register.stage import RegisterConfig, register
 
     twin, cloud, G, tol, ftype, seen = make_case(kind, name, key, index, views)
     t_cpu, t_wall = time.process_time(), time.perf_counter()
@@ -236,8 +236,8 @@ def _goal_lines(rows, d, icp, seconds_50k) -> str:
 
 
 def _time_50k(target: int = 50000, repeats: int = 3) -> tuple[float, float]:
-    from tasks.frame import FrameConfig, fit_frame
-    from tasks.register import RegisterConfig, register
+    from twinframe.tasks.frame import FrameConfig, fit_frame
+    from twinframe.tasks.register.stage import RegisterConfig, register
 
     per_cat, sizes = [], []
     for cat, keys in FEATURES.items():

@@ -1,0 +1,1 @@
+"""The engine, the pipelines and the command line."""

@@ -8,11 +8,11 @@ from typing import Callable, Optional
 
 from pydantic import BaseModel
 
-from flows import config as config_mod
-from flows.dag import FLOWS
-from flows.errors import ConfigError, TwinframeError
-from flows.runner import FlowDef, Run, StageReport
-from flows.store import ArtifactStore
+from twinframe.flows.pipelines import config as config_mod
+from twinframe.flows.pipelines.catalog import FLOWS
+from twinframe.core.errors import ConfigError, TwinframeError
+from twinframe.flows.engine.runner import FlowDef, Run, StageReport
+from twinframe.flows.engine.store import ArtifactStore
 
 _MODELS: dict[str, type[BaseModel]] = {}
 
@@ -93,9 +93,9 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
     error = None
     try:
         if use_prefect:
-            from flows import prefect_env
+            from twinframe.flows.engine import prefect_env
             prefect_env.configure(loaded.cfg.prefect.mode, loaded.cfg.prefect.port, store.root / "logs", notice)
-            from flows.prefect_flows import run_flow
+            from twinframe.flows.engine.prefect_flows import run_flow
             run_flow(run, name=Path(loaded.config_id).stem)
         else:
             for stage in run.selected():

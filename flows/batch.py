@@ -11,8 +11,8 @@ from typing import Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from flows.config import read_yaml
-from flows.errors import ConfigError, TwinframeError
+from twinframe.flows.pipelines.config import read_yaml
+from twinframe.core.errors import ConfigError, TwinframeError
 
 
 class BatchRun(BaseModel):
@@ -72,7 +72,8 @@ def expand(path: Path) -> list[Item]:
 
 
 def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path] = None, quiet: bool = False) -> int:
-    from flows import api, prefect_env
+    from twinframe.flows import api
+    from twinframe.flows.engine import prefect_env
 
     items = expand(path)
     results: list[dict] = []
@@ -101,7 +102,7 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
     first = _first_loadable(items)
     prefect_env.configure(first.cfg.prefect.mode if first else "server", first.cfg.prefect.port if first else 4200,
                           None, (lambda m: print(m, file=out)))
-    from flows.prefect_flows import batch_flow
+    from twinframe.flows.engine.prefect_flows import batch_flow
     batch_flow(items, run_one, name=path.stem)
     failed = [r for r in results if r["status"] != "ok"]
     if json_out:
@@ -127,7 +128,7 @@ def _result(row: dict) -> str:
 
 
 def _first_loadable(items: list[Item]):
-    from flows import api
+    from twinframe.flows import api
     for item in items:
         try:
             return api.load(item.config, item.overrides)

@@ -6,8 +6,8 @@ import time
 from pathlib import Path
 from typing import Iterator
 
-from flows.errors import ConfigError, StoreError
-from flows.store import ArtifactStore, Tree
+from twinframe.core.errors import ConfigError, StoreError
+from twinframe.flows.engine.store import ArtifactStore, Tree
 
 
 def list_artifacts(store: ArtifactStore, run_id: str | None = None) -> list[dict]:

@@ -10,7 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from flows.errors import ConfigError, HardwareError
+from twinframe.core.errors import ConfigError, HardwareError
 
 IMAGE_SERVER_PORT = 6103
 _MAX_BYTES = 32 * 1024 * 1024

@@ -7,8 +7,8 @@ from typing import Callable, Optional
 
 import serial
 
-from flows.errors import HardwareError
-from hardware.protocols import Frame, FrameParser
+from twinframe.core.errors import HardwareError
+from twinframe.hardware.protocols import Frame, FrameParser
 
 
 class LinkError(HardwareError):

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
-from flows.errors import HardwareError
+from twinframe.core.errors import HardwareError
 
 SEED_FRAME_LEN = 22
 SEED_MOVE_MS = 2000                   # the seed robot server's fixed move time

@@ -19,10 +19,10 @@ from typing import Callable, Optional, TextIO
 
 import numpy as np
 
-from flows.errors import ConfigError
-from hardware import protocols as P
-from hardware.arm_model import ArmModel, load_arm_model
-from hardware.servo import pulse_to_servo, servo_ranges, servo_to_pulse
+from twinframe.core.errors import ConfigError
+from twinframe.hardware import protocols as P
+from twinframe.hardware.arm.model import ArmModel, load_arm_model
+from twinframe.hardware.arm.servo import pulse_to_servo, servo_ranges, servo_to_pulse
 
 _LOOPBACK = ("127.", "localhost", "::1")
 

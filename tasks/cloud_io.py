@@ -4,11 +4,11 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
-from tasks.lazy import lazy_import
+from twinframe.core.lazy import lazy_import
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
-from flows.errors import ConfigError
-from tasks.artifacts import PointCloud
+from twinframe.core.errors import ConfigError
+from twinframe.core.artifacts import PointCloud
 
 SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".txt", ".npy")
 

@@ -5,8 +5,8 @@ from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from tasks.artifacts import Detections, TaskSpec, TwinSet, ViewBox
-from tasks.models.base import DetectBackend
+from twinframe.core.artifacts import Detections, TaskSpec, TwinSet, ViewBox
+from twinframe.tasks.models.base import DetectBackend
 
 
 class DetectConfig(BaseModel):
@@ -19,7 +19,7 @@ class DetectConfig(BaseModel):
 def detect(twins: TwinSet, spec: TaskSpec, cfg: DetectConfig, backend: Optional[DetectBackend] = None) -> Detections:
     """Boxes of the task-relevant region per view; backend None = the offline contact-geometry detector."""
     if backend is None:
-        from tasks.models.contact_geometry import ContactGeometryDetector
+        from twinframe.tasks.models.offline.contact_geometry import ContactGeometryDetector
         backend = ContactGeometryDetector(ContactGeometryDetector.Settings())
     found = backend.detect(twins, spec)
     boxes = []

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from flows.errors import ConfigError, PipelineError
-from tasks.artifacts import FeatureFrame, TwinFeature
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.core.artifacts import FeatureFrame, TwinFeature
 
 FEATURE_TYPES = ("plane", "edge", "vertex")
 
@@ -46,8 +46,8 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     if "feature2cloud_prior" in reg.transforms:
         prior = np.asarray(reg.transforms["feature2cloud_prior"], np.float64)
     elif twin is not None and "feature_twin2cloud" in reg.transforms:
-        from tasks.register import carry_frame
-        from tasks.register_twin_frame import twin_feature_frame
+        from twinframe.tasks.register.stage import carry_frame
+        from twinframe.tasks.register.twin_frame import twin_feature_frame
         feature2twin, _ = twin_feature_frame(twin)
         prior = carry_frame(np.asarray(reg.transforms["feature_twin2cloud"], np.float64), feature2twin, feature_type)
     else:

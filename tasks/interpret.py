@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict
 
-from tasks.artifacts import TaskSpec
-from tasks.models.base import InterpretBackend
+from twinframe.core.artifacts import TaskSpec
+from twinframe.tasks.models.base import InterpretBackend
 
 
 class InterpretConfig(BaseModel):

@@ -5,9 +5,9 @@ from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from flows.errors import PipelineError
-from tasks.artifacts import Masks, Scores, TwinFeature, TwinSet
-from tasks.models.base import ReconstructBackend
+from twinframe.core.errors import PipelineError
+from twinframe.core.artifacts import Masks, Scores, TwinFeature, TwinSet
+from twinframe.tasks.models.base import ReconstructBackend
 
 
 class ReconstructConfig(BaseModel):
@@ -21,7 +21,7 @@ def reconstruct(twins: TwinSet, masks: Masks, scores: Scores, cfg: ReconstructCo
                 backend: Optional[ReconstructBackend] = None) -> TwinFeature:
     """Twin mesh (part 1 = feature) and feature points; backend None = the offline depth-lift."""
     if backend is None:
-        from tasks.models.depth_lift import DepthLift
+        from twinframe.tasks.models.offline.depth_lift import DepthLift
         backend = DepthLift(DepthLift.Settings())
     out = backend.reconstruct(twins, masks, scores)
     n = len(out.feature_points)

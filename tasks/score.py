@@ -5,9 +5,9 @@ from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from flows.errors import PipelineError
-from tasks.artifacts import Masks, Scores, TaskSpec, TwinSet
-from tasks.models.base import ScoreBackend
+from twinframe.core.errors import PipelineError
+from twinframe.core.artifacts import Masks, Scores, TaskSpec, TwinSet
+from twinframe.tasks.models.base import ScoreBackend
 
 
 class ScoreConfig(BaseModel):
@@ -21,7 +21,7 @@ def score(twins: TwinSet, masks: Masks, spec: TaskSpec, cfg: ScoreConfig,
           backend: Optional[ScoreBackend] = None) -> Scores:
     """Scores of every candidate (all kept, with reasons); backend None = the offline geometric-quality scorer."""
     if backend is None:
-        from tasks.models.geometric_quality import GeometricQualityScorer
+        from twinframe.tasks.models.offline.geometric_quality import GeometricQualityScorer
         backend = GeometricQualityScorer(GeometricQualityScorer.Settings())
     if all(m is None for m in masks.masks):
         why = "; ".join(f"view {i}: {r}" for i, r in enumerate(masks.reasons))

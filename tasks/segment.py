@@ -7,8 +7,8 @@ import numpy as np
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from tasks.artifacts import Detections, Masks, TwinSet
-from tasks.models.base import SegmentBackend
+from twinframe.core.artifacts import Detections, Masks, TwinSet
+from twinframe.tasks.models.base import SegmentBackend
 
 
 class SegmentConfig(BaseModel):
@@ -23,7 +23,7 @@ def segment(twins: TwinSet, detections: Detections, cfg: SegmentConfig,
     """Masks from the boxes; backend None = the offline GrabCut segmenter. A view without a usable box gets
     no mask and the reason, never an error for the whole run."""
     if backend is None:
-        from tasks.models.grabcut import GrabCutSegmenter
+        from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
         backend = GrabCutSegmenter(GrabCutSegmenter.Settings())
     out = backend.segment(twins, detections)
     masks, reasons = [], []

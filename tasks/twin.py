@@ -5,8 +5,8 @@ from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from tasks.artifacts import TaskSpec, TwinSet
-from tasks.models.base import TwinBackend
+from twinframe.core.artifacts import TaskSpec, TwinSet
+from twinframe.tasks.models.base import TwinBackend
 
 
 class TwinConfig(BaseModel):
@@ -53,6 +53,6 @@ class TwinConfig(BaseModel):
 def make_twins(spec: TaskSpec, cfg: TwinConfig, backend: Optional[TwinBackend] = None) -> TwinSet:
     """The four twin views for the task; backend None = the offline procedural twin with its defaults."""
     if backend is None:
-        from tasks.models.procedural import ProceduralTwin
+        from twinframe.tasks.models.offline.procedural import ProceduralTwin
         backend = ProceduralTwin(ProceduralTwin.Settings())
     return backend.make_twins(spec, cfg)

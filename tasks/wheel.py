@@ -8,7 +8,7 @@ import re
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from flows.errors import PipelineError
+from twinframe.core.errors import PipelineError
 
 QUADRANT_LABELS = ("upper_left", "upper_right", "lower_left", "lower_right")
 NOT_RECOGNIZED = "not_recognized"

@@ -22,7 +22,7 @@ def _free_port() -> int:
 @pytest.fixture(scope="session")
 def prefect_api(tmp_path_factory):
     """A Prefect server of the test session's own on loopback; subprocesses inherit PREFECT_API_URL."""
-    from flows import prefect_env
+    from twinframe.flows.engine import prefect_env
 
     home = tmp_path_factory.mktemp("prefect-home")
     os.environ["TWINFRAME_PREFECT_HOME"] = str(home)
@@ -42,7 +42,7 @@ def cli(prefect_api, tmp_path):
 
     def run(*args, cwd=None, timeout=300):
         env = dict(os.environ, TWINFRAME_STORE=str(store))
-        return subprocess.run([sys.executable, "-m", "flows.cli", *map(str, args)], cwd=cwd or REPO, env=env,
+        return subprocess.run([sys.executable, "-m", "twinframe.flows.cli.main", *map(str, args)], cwd=cwd or REPO, env=env,
                               capture_output=True, text=True, timeout=timeout)
     run.store = store
     return run

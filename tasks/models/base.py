@@ -10,7 +10,7 @@ from typing import Protocol
 
 import numpy as np
 
-from tasks.artifacts import Detections, Masks, Scores, TaskSpec, TwinFeature, TwinSet
+from twinframe.core.artifacts import Detections, Masks, Scores, TaskSpec, TwinFeature, TwinSet
 
 
 class InterpretBackend(Protocol):
@@ -18,7 +18,7 @@ class InterpretBackend(Protocol):
 
 
 class TwinBackend(Protocol):
-    def make_twins(self, spec: TaskSpec, cfg) -> TwinSet: ...          # cfg: tasks.twin.TwinConfig
+    def make_twins(self, spec: TaskSpec, cfg) -> TwinSet: ...          # cfg: twinframe.tasks.twin.TwinConfig
 
 
 class DetectBackend(Protocol):

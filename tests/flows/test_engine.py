@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from flows import api
-from flows.config import build_run_model
-from flows.errors import ConfigError
-from flows.runner import Run
-from flows.store import ArtifactStore
+from twinframe.flows import api
+from twinframe.flows.pipelines.config import build_run_model
+from twinframe.core.errors import ConfigError
+from twinframe.flows.engine.runner import Run
+from twinframe.flows.engine.store import ArtifactStore
 from tests.flows.toyflow import TOY, counts
 
 REPO = Path(__file__).resolve().parents[2]
@@ -104,8 +104,8 @@ def test_missing_blob_is_recomputed(store):
 
 
 def test_store_refuses_formats_it_does_not_keep(store):
-    from flows.errors import StoreError
-    from tasks.artifacts import Artifact
+    from twinframe.core.errors import StoreError
+    from twinframe.core.artifacts import Artifact
 
     class Pickled(Artifact):
         type_name = "bad"
@@ -119,7 +119,7 @@ def test_store_refuses_formats_it_does_not_keep(store):
 
 _CHILD = textwrap.dedent("""
     import sys
-    from flows.store import ArtifactStore
+    from twinframe.flows.engine.store import ArtifactStore
     from tests.flows.test_engine import load_toy, run_toy
     store = ArtifactStore(sys.argv[1])
     run_toy(store, load_toy(a={"sleep_s": float(sys.argv[2])}))
@@ -163,8 +163,8 @@ def test_unknown_stage_is_a_config_error(store):
 
 
 def test_gc_keeps_what_runs_reference(store):
-    from flows import inspect
-    from tasks.artifacts import TaskSpec
+    from twinframe.flows import inspect
+    from twinframe.core.artifacts import TaskSpec
     _, run = run_toy(store, load_toy())
     orphan = store.put_blob(b'{"orphan": true}\n')
     out = inspect.gc(store)

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from flows import api
-from flows.errors import ConfigError
-from flows.store import ArtifactStore
+from twinframe.flows import api
+from twinframe.core.errors import ConfigError
+from twinframe.flows.engine.store import ArtifactStore
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = REPO / "configs" / "hammer_nail.yaml"

@@ -6,11 +6,11 @@ import json
 
 import pytest
 
-from flows import api
-from flows.cli_arm import _point
-from flows.store import ArtifactStore
-from hardware.simulator import SimulatedDofbot
-from tasks.wheel_images import WheelImageParams, jpeg_bytes, render_wheel
+from twinframe.flows import api
+from twinframe.flows.cli.arm import _point
+from twinframe.flows.engine.store import ArtifactStore
+from twinframe.hardware.simulator import SimulatedDofbot
+from twinframe.tasks.simulate.wheel_images import WheelImageParams, jpeg_bytes, render_wheel
 
 FAST_ARM = {"seed_move_ms": 20, "settle_ms": 10, "read_timeout_s": 0.5, "retries": 1, "retry_backoff_s": 0.01}
 

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import yaml
 
-from flows.errors import ConfigError
-from hardware.arm_model import DEFAULT_ARM_PATH, arm_model_from_dict, load_arm_model
-from hardware.servo import joint_to_servo, pulse_to_servo, quantize_servo, servo_to_joint, servo_to_pulse
+from twinframe.core.errors import ConfigError
+from twinframe.hardware.arm.model import DEFAULT_ARM_PATH, arm_model_from_dict, load_arm_model
+from twinframe.hardware.arm.servo import joint_to_servo, pulse_to_servo, quantize_servo, servo_to_joint, servo_to_pulse
 
 
 @pytest.fixture(scope="module")

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from flows.errors import ConfigError, HardwareError
-from hardware.camera import capture_image, read_image_server
-from hardware.simulator import ImageServer
-from tasks.wheel_images import WheelImageParams, jpeg_bytes, render_wheel
+from twinframe.core.errors import ConfigError, HardwareError
+from twinframe.hardware.camera import capture_image, read_image_server
+from twinframe.hardware.simulator import ImageServer
+from twinframe.tasks.simulate.wheel_images import WheelImageParams, jpeg_bytes, render_wheel
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
 """Wire bytes of both protocols against hand-worked examples (HARDWARE.md) and the stream framer."""
 import pytest
 
-from hardware import protocols as P
-from hardware.arm_model import load_arm_model
-from hardware.servo import servo_to_pulse
+from twinframe.hardware import protocols as P
+from twinframe.hardware.arm.model import load_arm_model
+from twinframe.hardware.arm.servo import servo_to_pulse
 
 
 def test_seed_frame_is_22_characters():

@@ -4,11 +4,11 @@ import time
 import numpy as np
 import pytest
 
-from flows.errors import ConfigError
-from hardware import protocols as P
-from hardware.link import Link, LinkError
-from hardware.simulator import ImageServer, SimulatedDofbot
-from hardware.servo import servo_to_pulse
+from twinframe.core.errors import ConfigError
+from twinframe.hardware import protocols as P
+from twinframe.hardware.link import Link, LinkError
+from twinframe.hardware.simulator import ImageServer, SimulatedDofbot
+from twinframe.hardware.arm.servo import servo_to_pulse
 
 
 @pytest.fixture

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tasks.artifacts import Camera, Masks, TaskSpec, TwinScene, TwinSet, TwinView
+from twinframe.core.artifacts import Camera, Masks, TaskSpec, TwinScene, TwinSet, TwinView
 
 SENTINEL_KEY = "sk-test-SENTINEL-5f0c2d9e7b1a"
 

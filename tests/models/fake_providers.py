@@ -298,7 +298,7 @@ def box_mesh_glb(half_x: float = 0.378) -> bytes:
 def feature_responders():
     """Responders for the anthropic (interpret, score), openai (images), openai-compatible (detect) and sf3d
     fakes, answering like well-behaved models would for the hammer task on the fake twin images."""
-    from tasks.models.prompts import INTERPRET_SYSTEM, PAPER_EXAMPLE_ANSWER
+    from twinframe.tasks.models.foundation.prompts import INTERPRET_SYSTEM, PAPER_EXAMPLE_ANSWER
 
     def claude(req: Request) -> Behaviour:
         text = user_text(req)

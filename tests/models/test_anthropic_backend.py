@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from flows.errors import ConfigError, PipelineError
-from tasks.models.anthropic_backend import ClaudeInterpreter, ClaudeQuadrant, ClaudeScorer
-from tasks.models.prompts import PAPER_EXAMPLE_ANSWER
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.tasks.models.foundation.anthropic_backend import ClaudeInterpreter, ClaudeQuadrant, ClaudeScorer
+from twinframe.tasks.models.foundation.prompts import PAPER_EXAMPLE_ANSWER
 from tests.models.conftest import FAST, tiny_masks
 from tests.models.fake_providers import FakeProvider, anthropic_message, rate_limited, user_text
 

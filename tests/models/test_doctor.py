@@ -7,7 +7,7 @@ import socket
 
 import pytest
 
-from flows import doctor
+from twinframe.flows.cli import doctor
 from tests.models.conftest import SENTINEL_KEY
 from tests.models.fake_providers import FakeProvider, refused_url
 

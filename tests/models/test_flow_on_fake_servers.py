@@ -11,13 +11,13 @@ import json
 import numpy as np
 import pytest
 
-from flows.dag import FEATURE
-from tasks.models.anthropic_backend import ClaudeInterpreter, ClaudeScorer
-from tasks.models.grabcut import GrabCutSegmenter
-from tasks.models.openai_backend import DalleTwin
-from tasks.models.openai_compatible import CompatibleDetector
-from tasks.models.sf3d_backend import Sf3dReconstructor
-from tasks.twin import TwinConfig
+from twinframe.flows.pipelines.feature import FEATURE
+from twinframe.tasks.models.foundation.anthropic_backend import ClaudeInterpreter, ClaudeScorer
+from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
+from twinframe.tasks.models.foundation.openai_backend import DalleTwin
+from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
+from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor
+from twinframe.tasks.twin import TwinConfig
 from tests.models.fake_providers import HEAD_X1, OBJECT_BOX, FakeProvider, backends_yaml, feature_responders
 from tests.models.test_no_key_leaks import assert_no_key_anywhere
 

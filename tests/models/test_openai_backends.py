@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from flows.errors import PipelineError
-from tasks.artifacts import TwinSet
-from tasks.models.openai_backend import DalleTwin, OpenAIDetector, OpenAIInterpreter, OpenAIQuadrant, OpenAIScorer
-from tasks.models.openai_compatible import CompatibleDetector
-from tasks.models.prompts import PAPER_EXAMPLE_ANSWER
-from tasks.twin import TwinConfig
+from twinframe.core.errors import PipelineError
+from twinframe.core.artifacts import TwinSet
+from twinframe.tasks.models.foundation.openai_backend import DalleTwin, OpenAIDetector, OpenAIInterpreter, OpenAIQuadrant, OpenAIScorer
+from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
+from twinframe.tasks.models.foundation.prompts import PAPER_EXAMPLE_ANSWER
+from twinframe.tasks.twin import TwinConfig
 from tests.models.conftest import FAST, tiny_masks
 from tests.models.fake_providers import FakeProvider, Reply, openai_chat, openai_images, rate_limited, user_text
 

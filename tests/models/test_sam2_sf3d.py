@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flows.errors import ConfigError, PipelineError
-from tasks.artifacts import CandidateScore, Detections, Masks, Scores, TwinSet, ViewBox
-from tasks.models.sf3d_backend import Sf3dReconstructor, framed_rgba, project
-from tasks.models.sam2_backend import Sam2Segmenter
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.core.artifacts import CandidateScore, Detections, Masks, Scores, TwinSet, ViewBox
+from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor, framed_rgba, project
+from twinframe.tasks.models.foundation.sam2_backend import Sam2Segmenter
 from tests.models.fake_providers import FakeProvider, Reply, refused_url
 
 

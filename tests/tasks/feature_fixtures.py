@@ -1,8 +1,8 @@
 """Shared helpers for the detect / segment / score / reconstruct tests: task specs and cached twins."""
 from functools import lru_cache
 
-from tasks.artifacts import TaskSpec
-from tasks.twin import TwinConfig, make_twins
+from twinframe.core.artifacts import TaskSpec
+from twinframe.tasks.twin import TwinConfig, make_twins
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
                  "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex"}

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from flows.errors import ConfigError
-from tasks import shapes
-from tasks.capture import (CaptureConfig, look_at, look_at_object2camera, make_demo_capture, simulate_capture,
+from twinframe.core.errors import ConfigError
+from twinframe.tasks.shapes import catalog as shapes
+from twinframe.tasks.simulate.capture import (CaptureConfig, look_at, look_at_object2camera, make_demo_capture, simulate_capture,
                            simulate_capture_parts, twin_feature_from_shape)
 
 

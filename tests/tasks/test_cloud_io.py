@@ -5,9 +5,9 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from flows.errors import ConfigError
-from tasks.artifacts import PointCloud
-from tasks.cloud_io import load_point_cloud
+from twinframe.core.errors import ConfigError
+from twinframe.core.artifacts import PointCloud
+from twinframe.tasks.cloud_io import load_point_cloud
 
 
 def _points(n: int = 50, seed: int = 0) -> np.ndarray:

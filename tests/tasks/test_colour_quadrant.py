@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from tasks.models.colour_quadrant import ColourQuadrant, parse_colour
-from tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS
-from tasks.wheel_images import WheelImageParams, random_params, render_wheel
+from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant, parse_colour
+from twinframe.tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS
+from twinframe.tasks.simulate.wheel_images import WheelImageParams, random_params, render_wheel
 
 
 @pytest.mark.parametrize("request_text,colour", [

@@ -4,12 +4,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from flows.errors import PipelineError
-from tasks.artifacts import Camera
-from tasks.detect import DetectConfig, detect
-from tasks.models.contact_geometry import ContactGeometryDetector
-from tasks.models.procedural import look_at, render_views
-from tasks.twin import TwinConfig
+from twinframe.core.errors import PipelineError
+from twinframe.core.artifacts import Camera
+from twinframe.tasks.detect import DetectConfig, detect
+from twinframe.tasks.models.offline.contact_geometry import ContactGeometryDetector
+from twinframe.tasks.models.offline.procedural import look_at, render_views
+from twinframe.tasks.twin import TwinConfig
 from tests.tasks.feature_fixtures import spec_for, twins_for
 
 HAMMER = ("hammer", "nail", "striking_face")

@@ -8,13 +8,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from tasks.artifacts import TaskSpec
-from tasks.detect import DetectConfig, detect
-from tasks.ground_truth import lifted_point_precision, mask_iou as iou
-from tasks.reconstruct import ReconstructConfig, reconstruct
-from tasks.score import ScoreConfig, score
-from tasks.segment import SegmentConfig, segment
-from tasks.twin import TwinConfig, make_twins
+from twinframe.core.artifacts import TaskSpec
+from twinframe.tasks.detect import DetectConfig, detect
+from twinframe.tasks.simulate.ground_truth import lifted_point_precision, mask_iou as iou
+from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
+from twinframe.tasks.score import ScoreConfig, score
+from twinframe.tasks.segment import SegmentConfig, segment
+from twinframe.tasks.twin import TwinConfig, make_twins
 
 KNOWLEDGE = Path(__file__).resolve().parents[2] / "configs" / "knowledge"
 

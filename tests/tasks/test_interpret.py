@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import pytest
 
-from flows.errors import PipelineError
-from tasks.interpret import InterpretConfig, interpret
-from tasks.models.knowledge import KnowledgeBase, KnowledgeInterpreter, DEFAULT_KNOWLEDGE_DIR
+from twinframe.core.errors import PipelineError
+from twinframe.tasks.interpret import InterpretConfig, interpret
+from twinframe.tasks.models.offline.knowledge import KnowledgeBase, KnowledgeInterpreter, DEFAULT_KNOWLEDGE_DIR
 
 
 @pytest.fixture(scope="module")

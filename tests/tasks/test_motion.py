@@ -2,11 +2,12 @@
 import numpy as np
 import pytest
 
-from flows.errors import SafetyError
-from hardware.arm_model import load_arm_model
-from tasks.artifacts import ARTIFACT_TYPES, FeatureFrame
-from tasks.kinematics import fk
-from tasks.motion import JointPlan, MotionConfig, check_commands, check_plan, plan_from_frame, plan_to_point
+from twinframe.core.errors import SafetyError
+from twinframe.hardware.arm.model import load_arm_model
+from twinframe.core.artifacts import ARTIFACT_TYPES, FeatureFrame
+from twinframe.hardware.arm.kinematics import fk
+from twinframe.hardware.arm.safety import JointPlan, MotionConfig, check_commands, check_plan
+from twinframe.tasks.motion import plan_from_frame, plan_to_point
 
 
 @pytest.fixture(scope="module")

@@ -1,11 +1,11 @@
 """Overlays and the contact sheet: box in red, mask in blue, the chosen view framed."""
 import numpy as np
 
-from tasks.artifacts import Picture
-from tasks.detect import DetectConfig, detect
-from tasks.overlays import contact_sheet, overlay
-from tasks.score import ScoreConfig, score
-from tasks.segment import SegmentConfig, segment
+from twinframe.core.artifacts import Picture
+from twinframe.tasks.detect import DetectConfig, detect
+from twinframe.tasks.pictures.overlays import contact_sheet, overlay
+from twinframe.tasks.score import ScoreConfig, score
+from twinframe.tasks.segment import SegmentConfig, segment
 from tests.tasks.feature_fixtures import spec_for, twins_for
 
 KEY = ("screwdriver", "screw", "tip")

@@ -3,11 +3,11 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from flows.errors import PipelineError
-from tasks.artifacts import CandidateScore, Masks, Scores, TwinFeature
-from tasks.models.depth_lift import tool_mesh
-from tasks.models.procedural import raycasting_scene
-from tasks.reconstruct import ReconstructConfig, reconstruct
+from twinframe.core.errors import PipelineError
+from twinframe.core.artifacts import CandidateScore, Masks, Scores, TwinFeature
+from twinframe.tasks.models.offline.depth_lift import tool_mesh
+from twinframe.tasks.models.offline.procedural import raycasting_scene
+from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
 from tests.tasks.feature_fixtures import twins_for
 
 HAMMER = ("hammer", "nail", "striking_face")

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flows.errors import PipelineError
-from tasks import shapes
-from tasks.artifacts import ARTIFACT_TYPES, PointCloud
-from tasks.capture import CaptureConfig, feature_samples, look_at_object2camera, simulate_capture, twin_feature_from_shape
-from tasks.frame import FrameConfig, fit_frame
-from tasks.register import Registration, RegisterConfig, register
+from twinframe.core.errors import PipelineError
+from twinframe.tasks.shapes import catalog as shapes
+from twinframe.core.artifacts import ARTIFACT_TYPES, PointCloud
+from twinframe.tasks.simulate.capture import CaptureConfig, feature_samples, look_at_object2camera, simulate_capture, twin_feature_from_shape
+from twinframe.tasks.frame import FrameConfig, fit_frame
+from twinframe.tasks.register.stage import Registration, RegisterConfig, register
 
 CAPTURE = CaptureConfig(resolution_px=(480, 360))
 
@@ -150,7 +150,7 @@ def test_real_hammer_scan_against_the_procedural_twin():
 @pytest.mark.parametrize("category, key", [(c, k) for c in shapes.TOOL_CATEGORIES
                                            for k in shapes.make_object(c).features])
 def test_twin_frame_is_completed_from_a_one_sided_patch(category, key):
-    from tasks.register_twin_frame import complete_feature
+    from twinframe.tasks.register.twin_frame import complete_feature
     obj = shapes.make_object(category, shapes.sample_params(category, np.random.default_rng(3), (0.9, 1.1), 0.2))
     gt = obj.features[key].feature2object
     T, extent, region = complete_feature(twin_feature_from_shape(obj, key, view_tilt_deg=50.0))
@@ -160,7 +160,7 @@ def test_twin_frame_is_completed_from_a_one_sided_patch(category, key):
 
 
 def test_frames_carried_by_an_affine_map_keep_normals_normal():
-    from tasks.register import carry_frame
+    from twinframe.tasks.register.stage import carry_frame
     rng = np.random.default_rng(9)
     A = np.diag([1.3, 0.8, 1.1]) @ np.linalg.qr(rng.normal(size=(3, 3)))[0]
     if np.linalg.det(A) < 0:

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from flows.errors import PipelineError
-from tasks.artifacts import Masks, Scores
-from tasks.score import ScoreConfig, score
+from twinframe.core.errors import PipelineError
+from twinframe.core.artifacts import Masks, Scores
+from twinframe.tasks.score import ScoreConfig, score
 from tests.tasks.feature_fixtures import spec_for, twins_for
 
 HAMMER = ("hammer", "nail", "striking_face")

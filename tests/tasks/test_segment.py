@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from tasks.artifacts import Camera, Detections, TwinScene, TwinSet, TwinView, ViewBox
-from tasks.detect import DetectConfig, detect
-from tasks.models.grabcut import GrabCutSegmenter
-from tasks.segment import SegmentConfig, segment
-from tasks.ground_truth import mask_iou as iou
+from twinframe.core.artifacts import Camera, Detections, TwinScene, TwinSet, TwinView, ViewBox
+from twinframe.tasks.detect import DetectConfig, detect
+from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
+from twinframe.tasks.segment import SegmentConfig, segment
+from twinframe.tasks.simulate.ground_truth import mask_iou as iou
 from tests.tasks.feature_fixtures import spec_for, twins_for
 
 

@@ -3,8 +3,8 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from flows.errors import ConfigError
-from tasks.shapes import (TARGET_CATEGORIES, TOOL_CATEGORIES, canonical_params, make_object, sample_params)
+from twinframe.core.errors import ConfigError
+from twinframe.tasks.shapes.catalog import (TARGET_CATEGORIES, TOOL_CATEGORIES, canonical_params, make_object, sample_params)
 
 TOOL_FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "screwdriver": ["tip"],
                  "knife": ["cutting_edge"], "spatula": ["blade"], "salt_shaker": ["dispensing_top"],

@@ -6,11 +6,11 @@ import pytest
 import trimesh
 from pydantic import ValidationError
 
-from flows.errors import ConfigError
-from tasks.artifacts import TaskSpec, TwinSet
-from tasks.models.procedural import ProceduralTwin, raycasting_scene
-from tasks.models.procedural_scenes import RELATIONS
-from tasks.twin import TwinConfig, make_twins
+from twinframe.core.errors import ConfigError
+from twinframe.core.artifacts import TaskSpec, TwinSet
+from twinframe.tasks.models.offline.procedural import ProceduralTwin, raycasting_scene
+from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
+from twinframe.tasks.twin import TwinConfig, make_twins
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
                  "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex"}

@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from flows.errors import PipelineError
-from tasks.wheel import (NOT_RECOGNIZED, QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_axes,
+from twinframe.core.errors import PipelineError
+from twinframe.tasks.wheel import (NOT_RECOGNIZED, QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_axes,
                          quadrant_centroid, quadrant_of_angle)
 
 

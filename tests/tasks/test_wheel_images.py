@@ -1,7 +1,7 @@
 """The procedural wheel pictures: deterministic, and their truth matches what is drawn."""
 import numpy as np
 
-from tasks.wheel_images import RYB12, WheelImageParams, random_params, render_wheel
+from twinframe.tasks.simulate.wheel_images import RYB12, WheelImageParams, random_params, render_wheel
 
 
 def test_same_params_same_pixels():

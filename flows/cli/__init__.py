@@ -1,0 +1,1 @@
+"""The command line: `twinframe run|status|artifacts|batch|capture|arm|point|doctor|prefect`."""

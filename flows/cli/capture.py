@@ -1,0 +1,78 @@
+"""`twinframe capture simulate`: make a sample capture (a simulated depth camera over a variant object)."""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from twinframe.core.errors import ConfigError
+
+
+def add_command(sub) -> None:
+    c = sub.add_parser("capture", help="make sample point clouds with a simulated depth camera")
+    c.add_argument("action", choices=["simulate"])
+    c.add_argument("--task", help="a knowledge-base task id (sets --category and --feature), e.g. hammer_nail")
+    c.add_argument("--category", help="object category, e.g. hammer, mug, screwdriver")
+    c.add_argument("--feature", help="feature the viewpoint must see, e.g. striking_face")
+    c.add_argument("--seed", type=int, default=0, help="which random variant, pose and noise (default 0)")
+    c.add_argument("--resolution", default="640x480", help="depth image WIDTHxHEIGHT in pixels (default 640x480)")
+    c.add_argument("--noise-mm", type=float, default=1.0, help="depth noise standard deviation (default 1 mm)")
+    c.add_argument("--dropout", type=float, default=0.02, help="fraction of pixels lost at random (default 0.02)")
+    c.add_argument("--outliers", type=float, default=0.02, help="outliers added, fraction of points (default 0.02)")
+    c.add_argument("--out", required=True, type=Path, help="where to write the cloud (.ply, .npy, .xyz or .pcd)")
+    c.add_argument("--json", action="store_true", help="print the ground-truth frame as JSON")
+    c.set_defaults(func=_simulate)
+
+
+def _simulate(args) -> int:
+    from twinframe.tasks.simulate.capture import CaptureConfig, make_demo_capture
+
+    category, feature = args.category, args.feature
+    if args.task:
+        from twinframe.tasks.models.offline.knowledge import DEFAULT_KNOWLEDGE_DIR, KnowledgeBase
+        tasks = {t.id: t for t in KnowledgeBase.load(DEFAULT_KNOWLEDGE_DIR).tasks}
+        if args.task not in tasks:
+            raise ConfigError(f"capture: unknown task {args.task!r}; known: {', '.join(sorted(tasks))}")
+        category, feature = tasks[args.task].tool, tasks[args.task].feature_key
+    if not category or not feature:
+        raise ConfigError("capture simulate needs --task, or --category and --feature "
+                          "(e.g. --category hammer --feature striking_face)")
+    try:
+        w, h = (int(x) for x in args.resolution.lower().split("x"))
+    except ValueError:
+        raise ConfigError(f"--resolution {args.resolution!r}: expected WIDTHxHEIGHT, e.g. 640x480") from None
+    cfg = CaptureConfig(resolution_px=(w, h), noise_m=args.noise_mm / 1000.0, dropout=args.dropout,
+                        outlier_fraction=args.outliers, seed=args.seed)
+    cloud, truth = make_demo_capture(category, feature, args.seed, cfg)
+    write_cloud(cloud.points, args.out)
+    info = {"out": str(args.out), "points": int(len(cloud.points)), "category": category, "feature": feature,
+            "seed": args.seed, "truth_frame": truth.model_dump(mode="json")}
+    if args.json:
+        print(json.dumps(info, indent=1))
+    else:
+        o = truth.origin
+        print(f"wrote {len(cloud.points)} points of a {category} variant to {args.out}; ground-truth "
+              f"{feature} frame origin [{o[0]:+.4f}, {o[1]:+.4f}, {o[2]:+.4f}] m", file=sys.stderr)
+    return 0
+
+
+def write_cloud(points, path: Path) -> None:
+    """Points (N, 3) in metres to PLY (binary), NPY, XYZ text or PCD, by the file's suffix."""
+    import numpy as np
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = path.suffix.lower()
+    pts = np.asarray(points, np.float32)
+    if suffix == ".ply":
+        from twinframe.core import codec
+        path.write_bytes(codec.ply_bytes({"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2]}))
+    elif suffix == ".npy":
+        np.save(path, pts)
+    elif suffix in (".xyz", ".txt"):
+        np.savetxt(path, pts, fmt="%.6f")
+    elif suffix == ".pcd":
+        import open3d as o3d
+        pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
+        o3d.io.write_point_cloud(str(path), pc)
+    else:
+        raise ConfigError(f"--out {path}: unknown suffix {suffix!r}; use .ply, .npy, .xyz or .pcd")

@@ -1,0 +1,106 @@
+"""A stage's code version, computed from the code it really runs, so no hand-kept list can fall behind.
+
+The roots are the project modules a stage's adapter names (its globals, its function-local imports, the
+modules of its config and output types) and the module of the backend chosen for its slot. From there
+every project import is followed, statically (the source is parsed, never imported, so a cached run
+stays light), and the hash covers the source of each module reached.
+"""
+from __future__ import annotations
+
+import ast
+import hashlib
+import importlib.util
+import inspect
+import types
+from functools import lru_cache
+from typing import Any, Callable, Iterable
+
+PROJECT = "twinframe"
+
+
+def code_version(declared: str, roots: Iterable[str]) -> str:
+    """`declared` (a stage's own version string) + the hash of the closure of `roots`."""
+    return f"{declared}+{source_hash(tuple(sorted(set(roots))))}"
+
+
+def roots_of(fn: Callable, *objects: Any) -> set[str]:
+    """The project modules that function `fn` (with the functions and lambdas nested in it) names, and the
+    modules that define `objects` (classes, functions)."""
+    tops = {PROJECT, fn.__module__.split(".")[0]}
+    roots = {fn.__module__} if fn.__module__.split(".")[0] != PROJECT else set()
+    for name in _code_names(fn.__code__):
+        value = fn.__globals__.get(name)
+        module = value.__name__ if isinstance(value, types.ModuleType) else getattr(value, "__module__", None)
+        for candidate in (module, name):   # a global's module; the dotted name of an import inside the function
+            if isinstance(candidate, str) and candidate.split(".")[0] in tops and _origin(candidate):
+                roots.add(candidate)
+    roots |= {o.__module__ for o in objects if getattr(o, "__module__", None)}
+    return {r for r in roots if r.split(".")[0] in tops}
+
+
+@lru_cache(maxsize=None)
+def source_hash(roots: tuple[str, ...]) -> str:
+    h = hashlib.sha256()
+    for name in closure(roots):
+        h.update(name.encode() + b"\0" + _source(name) + b"\0")
+    return h.hexdigest()[:12]
+
+
+@lru_cache(maxsize=None)
+def closure(roots: tuple[str, ...]) -> tuple[str, ...]:
+    """Every module reachable from `roots` through imports within the roots' top-level packages, sorted."""
+    tops = {r.split(".")[0] for r in roots} | {PROJECT}
+    seen: set[str] = set()
+    todo = [r for r in roots if _origin(r)]
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        todo += [m for m in _imports(name, frozenset(tops)) if m not in seen]
+    return tuple(sorted(seen))
+
+
+def cache_clear() -> None:
+    """Forget what was read (after a source file changed in the same process, as tests do)."""
+    for f in (source_hash, closure, _imports, _origin, _source):
+        f.cache_clear()
+
+
+# ---------------------------------------------------------------- private
+
+def _code_names(code: types.CodeType) -> Iterable[str]:
+    yield from code.co_names
+    for const in code.co_consts:
+        if isinstance(const, types.CodeType):
+            yield from _code_names(const)
+
+
+@lru_cache(maxsize=None)
+def _origin(name: str) -> str | None:
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError, AttributeError):
+        return None
+    return spec.origin if spec is not None and spec.origin not in (None, "built-in", "frozen") else None
+
+
+@lru_cache(maxsize=None)
+def _source(name: str) -> bytes:
+    with open(_origin(name), "rb") as f:
+        return f.read()
+
+
+@lru_cache(maxsize=None)
+def _imports(name: str, tops: frozenset[str]) -> tuple[str, ...]:
+    """The modules under `tops` that `name` imports anywhere in its source (also inside functions), and its
+    parent packages. Modules of other packages are never looked up: finding one would import its parents."""
+    ours = lambda m: m.split(".")[0] in tops and _origin(m) is not None   # noqa: E731
+    found = {".".join(name.split(".")[:k]) for k in range(1, name.count(".") + 1)}
+    for node in ast.walk(ast.parse(_source(name))):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+            found |= {f"{node.module}.{a.name}" for a in node.names if ours(f"{node.module}.{a.name}")}
+    return tuple(sorted(m for m in found if ours(m)))

@@ -1,0 +1,132 @@
+"""Prefect set-up: which API flows report to, no analytics, and Prefect's console noise sent to a log file.
+
+Default (`prefect.mode: server`): a local Prefect server on 127.0.0.1, started once in the
+background by the first run and reused by every later one, so a run costs about a second of Prefect
+instead of the 9-17 s an ephemeral server takes to start, and no task-run record is dropped at
+exit. `twinframe prefect status|stop` manage it; its UI shows every run. PREFECT_API_URL in the
+environment (your own server or Prefect Cloud) always wins. This module must run before prefect is
+imported, because Prefect reads its settings at import.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+from twinframe.core.errors import PipelineError
+
+_QUIET = {
+    "PREFECT_SERVER_ANALYTICS_ENABLED": "false",          # nothing leaves the machine
+    "PREFECT_SERVER_UI_SHOW_PROMOTIONAL_CONTENT": "false",
+    "PREFECT_CLI_PROMPT": "false",
+    "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "false",         # the artifact store caches, not Prefect
+    "PREFECT_LOGGING_LOG_PRINTS": "false",
+}
+
+
+def prefect_home() -> Path:
+    return Path(os.environ.get("TWINFRAME_PREFECT_HOME", Path.home() / ".twinframe" / "prefect"))
+
+
+def configure(mode: str = "server", port: int = 4200, log_dir: Path | None = None,
+              progress=lambda msg: None) -> str:
+    """Point Prefect at its API before import; returns a description of where runs are recorded."""
+    for k, v in _QUIET.items():
+        os.environ.setdefault(k, v)
+    os.environ.setdefault("PREFECT_HOME", str(prefect_home()))
+    if os.environ.get("PREFECT_API_URL"):
+        where = os.environ["PREFECT_API_URL"]
+    elif mode == "ephemeral":
+        os.environ["PREFECT_SERVER_ALLOW_EPHEMERAL_MODE"] = "true"
+        where = "ephemeral Prefect server"
+    else:
+        url = f"http://127.0.0.1:{port}/api"
+        ensure_server(port, progress)
+        os.environ["PREFECT_API_URL"] = url
+        where = url
+    _silence_console(log_dir)
+    return where
+
+
+def server_healthy(port: int, timeout_s: float = 0.5) -> bool:
+    try:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=timeout_s) as r:
+            return r.status == 200
+    except (urllib.error.URLError, OSError, ValueError):
+        return False
+
+
+def ensure_server(port: int, progress=lambda msg: None, wait_s: float = 90.0) -> None:
+    """Start the local Prefect server in the background unless one already answers on the port."""
+    if server_healthy(port):
+        return
+    home = prefect_home()
+    home.mkdir(parents=True, exist_ok=True)
+    log = open(home / "server.log", "ab")
+    env = dict(os.environ, PREFECT_HOME=str(home), **_QUIET)
+    env.pop("PREFECT_API_URL", None)
+    progress(f"starting the local Prefect server on 127.0.0.1:{port} (once; later runs reuse it)")
+    proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
+                             "--port", str(port)], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                            env=env, start_new_session=True)   # detached: it outlives this run
+    (home / "server.pid").write_text(str(proc.pid))
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        if server_healthy(port):
+            return
+        if proc.poll() is not None:
+            break
+        time.sleep(0.25)
+    raise PipelineError(f"the local Prefect server did not come up on 127.0.0.1:{port} "
+                        f"(see {home / 'server.log'}); free the port or set prefect.port, or run "
+                        "against your own server with PREFECT_API_URL")
+
+
+def stop_server() -> bool:
+    pid_file = prefect_home() / "server.pid"
+    if not pid_file.exists():
+        return False
+    try:
+        pid = int(pid_file.read_text())
+        os.killpg(pid, 15)
+    except (ValueError, ProcessLookupError, PermissionError):
+        pid_file.unlink(missing_ok=True)
+        return False
+    pid_file.unlink(missing_ok=True)
+    return True
+
+
+def _silence_console(log_dir: Path | None) -> None:
+    """Prefect's own logging config with its console handlers turned into a log file, set before import.
+
+    Users see twinframe's display only; what Prefect says lands in `<store>/logs/prefect.log`, and
+    run and task logs still reach the Prefect API.
+    """
+    if "prefect" in sys.modules:
+        return
+    import importlib.util
+
+    import yaml
+
+    spec = importlib.util.find_spec("prefect")
+    default = Path(next(iter(spec.submodule_search_locations))) / "logging" / "logging.yml"
+    conf = yaml.safe_load(default.read_text())
+    log_file = (log_dir or prefect_home()) / "prefect.log"
+    log_file.parent.mkdir(parents=True, exist_ok=True)
+    for name in ("console", "debug"):
+        if name in conf.get("handlers", {}):
+            conf["handlers"][name] = {"class": "logging.FileHandler", "filename": str(log_file),
+                                      "formatter": "standard", "level": 0}
+    import hashlib
+    text = yaml.safe_dump(conf)
+    out = prefect_home() / f"logging-{hashlib.sha256(text.encode()).hexdigest()[:12]}.yml"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    os.environ["PREFECT_LOGGING_SETTINGS_PATH"] = str(out)

@@ -1,0 +1,235 @@
+"""Run configs: YAML validated into frozen pydantic models before any stage runs.
+
+Every problem is reported at once with its YAML path, unknown names get a "did you mean", `--set`
+overrides apply before validation, and relative paths resolve against the config file's folder.
+"""
+from __future__ import annotations
+
+import difflib
+import warnings
+from pathlib import Path
+from typing import Annotated, Any, Literal, Optional, Union
+
+import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, create_model, field_validator
+
+from twinframe.core.errors import ConfigError
+
+FROZEN = ConfigDict(frozen=True, extra="forbid")
+
+
+class StoreConfig(BaseModel):
+    model_config = FROZEN
+    root: Optional[Path] = None        # None: $TWINFRAME_STORE, else ./artifacts
+
+
+class PrefectConfig(BaseModel):
+    """How flows reach Prefect. `server` (default): a local Prefect server that twinframe starts once
+    in the background and reuses (runs are kept and shown in its UI); `ephemeral`: Prefect's own
+    temporary server per process (slow to start, and it may drop task-run records at exit). With
+    PREFECT_API_URL set in the environment, that server is used whatever the mode."""
+
+    model_config = FROZEN
+    mode: Literal["server", "ephemeral"] = "server"
+    port: int = Field(4200, ge=1024, le=65535)
+
+
+class RealObject(BaseModel):
+    model_config = FROZEN
+    point_cloud: Path
+    sensor_pose: Optional[list[list[float]]] = None   # (4, 4) camera2world; None: cloud is in the sensor frame
+
+    @field_validator("sensor_pose")
+    @classmethod
+    def _is_rigid(cls, v):
+        if v is None:
+            return v
+        import numpy as np
+        T = np.asarray(v, dtype=float)
+        if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]) or \
+                not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4):
+            raise ValueError("must be a 4x4 rigid transform (rotation, translation, last row 0 0 0 1)")
+        return v
+
+
+def arm_config_model():
+    """`arm:` of a run config: the arm model file plus how to reach the arm (twinframe.hardware.dispatch)."""
+    from twinframe.hardware.dispatch import DispatchConfig
+
+    class ArmConfig(DispatchConfig):
+        model: Optional[Path] = None       # arm model YAML; None = configs/arms/dofbot.yaml
+    return ArmConfig
+
+
+def backend_field(classes: dict[str, type]) -> tuple[Any, Any]:
+    """The pydantic field of one backend slot: a discriminated union of its backends' Settings,
+    where a bare string is the backend's name with its default settings."""
+    settings = [c.Settings for c in classes.values()]
+    union = settings[0] if len(settings) == 1 else Annotated[Union[tuple(settings)], Field(discriminator="kind")]
+    default_cls = settings[0]
+    default_kind = next(iter(classes))
+
+    def _normalise(v):
+        if isinstance(v, str):
+            return {"kind": v}
+        if isinstance(v, dict) and "kind" not in v:      # settings of the default backend, kind left out
+            return {"kind": default_kind, **v}
+        return v
+    typ = Annotated[union, BeforeValidator(_normalise)]
+    return (typ, Field(default_factory=default_cls))
+
+
+def build_run_model(flow: str, stages, slots: dict[str, dict[str, type]], extra_fields: dict) -> type[BaseModel]:
+    """The config model of one flow, made from its DAG's stage configs and backend slots."""
+    stage_fields = {s.name: (s.config, Field(default_factory=s.config)) for s in stages if s.config}
+    with warnings.catch_warnings():      # the stage "register" shadows ABC.register, harmlessly
+        warnings.filterwarnings("ignore", message='Field name "register"')
+        stages_model = create_model(f"{flow.title()}Stages", __config__=FROZEN, **stage_fields)
+    backend_fields = {slot: backend_field(classes) for slot, classes in slots.items()}
+    backends_model = create_model(f"{flow.title()}Backends", __config__=FROZEN, **backend_fields)
+    return create_model(
+        f"{flow.title()}RunConfig", __config__=FROZEN,
+        flow=(Literal[flow], ...),
+        task=(str, Field(..., min_length=1)),
+        name=(Optional[str], None),
+        stages=(stages_model, Field(default_factory=stages_model)),
+        backends=(backends_model, Field(default_factory=backends_model)),
+        store=(StoreConfig, Field(default_factory=StoreConfig)),
+        prefect=(PrefectConfig, Field(default_factory=PrefectConfig)),
+        **extra_fields,
+    )
+
+
+def read_yaml(path: Path) -> dict:
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist; check the path (configs/ holds examples)") from None
+    except OSError as e:
+        raise ConfigError(f"config file {path} cannot be read: {e.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a run config is a YAML mapping with at least `flow:` and `task:`, "
+                          f"got {type(data).__name__}")
+    return data
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """`a.b=value` (value parsed as YAML) into a copy of the config dict."""
+    out = _deep_copy(data)
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected key.path=value, e.g. --set stages.twin.seed=3")
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError:
+            value = raw
+        node = out
+        parts = key.strip().split(".")
+        for p in parts[:-1]:
+            nxt = node.get(p)
+            if isinstance(nxt, str):
+                nxt = {"kind": nxt}             # `backends.detect: foo` then `--set backends.detect.model=x`
+            if not isinstance(nxt, dict):
+                nxt = {}
+            node[p] = nxt
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def validate(model: type[BaseModel], data: dict, source: str, base_dir: Path) -> BaseModel:
+    try:
+        cfg = model.model_validate(data)
+    except ValidationError as e:
+        lines = [_describe(err, model) for err in e.errors()]
+        raise ConfigError(f"{source}: {len(lines)} problem{'s' if len(lines) > 1 else ''} in the config:\n  "
+                          + "\n  ".join(lines)) from None
+    return resolve_paths(cfg, base_dir)
+
+
+def resolve_paths(model: BaseModel, base_dir: Path) -> BaseModel:
+    """Relative Path fields anywhere in the model -> absolute, against the config file's folder."""
+    updates = {}
+    for name in type(model).model_fields:
+        value = getattr(model, name)
+        if isinstance(value, Path) and not value.is_absolute():
+            updates[name] = (base_dir / value).resolve()
+        elif isinstance(value, BaseModel):
+            new = resolve_paths(value, base_dir)
+            if new is not value:
+                updates[name] = new
+    return model.model_copy(update=updates) if updates else model
+
+
+def _describe(err: dict, model: type[BaseModel]) -> str:
+    loc = ".".join(str(p) for p in err["loc"] if not _is_union_tag(p))
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        parent = _model_at(model, err["loc"][:-1])
+        if parent is not None:
+            hint = difflib.get_close_matches(str(err["loc"][-1]), list(parent.model_fields), n=1)
+            allowed = ", ".join(parent.model_fields)
+            msg = f"unknown field{'; did you mean ' + repr(hint[0]) + '?' if hint else ''} (allowed: {allowed})"
+    elif err["type"] == "union_tag_invalid":
+        ctx = err.get("ctx", {})
+        tags = [t.strip(" '") for t in str(ctx.get("expected_tags", "")).split(",")]
+        hint = difflib.get_close_matches(str(ctx.get("tag", "")), tags, n=1)
+        msg = f"unknown backend {ctx.get('tag')!r}{'; did you mean ' + repr(hint[0]) + '?' if hint else ''} (known: {', '.join(tags)})"
+    elif err["type"] == "literal_error":
+        ctx = err.get("ctx", {})
+        expected = [t.strip(" '") for t in str(ctx.get("expected", "")).replace(" or ", ",").split(",")]
+        hint = difflib.get_close_matches(str(err.get("input")), expected, n=1)
+        msg = f"{msg}, got {err.get('input')!r}" + (f"; did you mean {hint[0]!r}?" if hint else "")
+    elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], (dict, list)):
+        msg = f"{msg}, got {err['input']!r}"
+    return f"{loc or '(top level)'}: {msg}"
+
+
+def _is_union_tag(p) -> bool:
+    return isinstance(p, str) and p in _UNION_TAGS
+
+
+_UNION_TAGS: set[str] = set()
+
+
+def register_union_tags(tags) -> None:
+    """Backend kinds appear in pydantic error paths as union tags; they are not YAML keys."""
+    _UNION_TAGS.update(tags)
+
+
+def _model_at(model: type[BaseModel], loc) -> Optional[type[BaseModel]]:
+    cur: Any = model
+    for p in loc:
+        if _is_union_tag(p):
+            continue
+        fields = getattr(cur, "model_fields", None)
+        if not fields or p not in fields:
+            return None
+        cur = _unwrap_model(fields[p].annotation)
+    return cur if hasattr(cur, "model_fields") else None
+
+
+def _unwrap_model(annotation):
+    import typing
+    if hasattr(annotation, "model_fields"):
+        return annotation
+    for arg in typing.get_args(annotation):
+        m = _unwrap_model(arg)
+        if m is not None:
+            return m
+    return None
+
+
+def _deep_copy(d):
+    if isinstance(d, dict):
+        return {k: _deep_copy(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_deep_copy(v) for v in d]
+    return d

@@ -1,0 +1,146 @@
+"""The pointing flow (seed 001): capture -> quadrant (closed label set) -> centroid by symmetry -> IK -> dispatch."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar, Callable, Optional
+
+from pydantic import BaseModel, ConfigDict, model_validator
+
+from twinframe.flows.pipelines import slots as backends
+from twinframe.flows.pipelines.config import arm_config_model
+from twinframe.core.errors import PipelineError
+from twinframe.flows.engine.runner import FlowDef
+from twinframe.flows.pipelines.common import dispatch_plan, dispatch_stage, dispatch_summary
+from twinframe.flows.pipelines.modellog import with_log
+from twinframe.flows.engine.stage import Stage
+from twinframe.flows.engine.store import ArtifactStore
+from twinframe.core.artifacts import JsonArtifact, ModelLog, Picture, register_type
+from twinframe.tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_axes, quadrant_centroid
+
+
+class CaptureSource(BaseModel):
+    """Where the picture of the wheel comes from: exactly one of an image file, a camera, the robot's image server."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    image: Optional[Path] = None
+    camera: Optional[int] = None           # an OpenCV camera index
+    server: Optional[str] = None           # HOST:PORT of the robot's image server (port 6103 sends one JPEG)
+    timeout_s: float = 5.0
+
+    @model_validator(mode="after")
+    def _exactly_one(self) -> "CaptureSource":
+        given = [k for k in ("image", "camera", "server") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"give exactly one of image, camera or server (got {', '.join(given) or 'none'})")
+        return self
+
+
+@register_type
+class QuadrantAnswer(JsonArtifact):
+    """The quadrant a backend named for the request, normalised to the closed label set."""
+
+    type_name: ClassVar[str] = "quadrant"
+    request: str
+    label: str                             # one of QUADRANT_LABELS or "not_recognized"
+    raw_answer: str
+    reason: str = ""
+    backend: str = ""
+
+
+@register_type
+class PointTarget(JsonArtifact):
+    """Where to point, in the arm's base frame: the quadrant's centroid by the wheel's symmetry."""
+
+    type_name: ClassVar[str] = "pointtarget"
+    label: str
+    target_base_m: tuple[float, float, float]
+    normal_base: tuple[float, float, float]
+    standoff_m: float
+
+
+def _run_quadrant(inputs, cfg, backend, run_cfg):
+    image = inputs["input.image"].rgb
+    reason = ""
+    if hasattr(backend, "analyse"):
+        analysis = backend.analyse(image, run_cfg.task)
+        raw, reason = analysis.label, analysis.reason
+    else:
+        raw = backend.quadrant(image, run_cfg.task)
+    label = normalize_quadrant(raw)
+    kind = getattr(getattr(backend, "settings", None), "kind", "")
+    return with_log(backend, {"answer": QuadrantAnswer(request=run_cfg.task, label=label, raw_answer=str(raw),
+                                                       reason=reason, backend=kind)})
+
+
+def _run_centroid(inputs, cfg, backend, run_cfg):
+    answer = inputs["quadrant.answer"]
+    if answer.label == NOT_RECOGNIZED:
+        raise PipelineError(f"quadrant: the {answer.backend or 'quadrant'} backend answered {answer.raw_answer!r} for "
+                            f"\"{answer.request}\", which is not one of {', '.join(QUADRANT_LABELS)}"
+                            f"{' (' + answer.reason + ')' if answer.reason else ''}; nothing was sent to the arm. "
+                            "Ask again naming a colour on the wheel, or try another quadrant backend.")
+    wheel = run_cfg.wheel
+    target = quadrant_centroid(answer.label, wheel)
+    _, _, normal = quadrant_axes(wheel)
+    return {"target": PointTarget(label=answer.label, target_base_m=tuple(float(x) for x in target),
+                                  normal_base=tuple(float(x) for x in normal), standoff_m=wheel.standoff_m)}
+
+
+def _run_point_dispatch(inputs, cfg, backend, run_cfg):
+    import numpy as np
+
+    from twinframe.tasks import motion
+    target = inputs["centroid.target"]
+    return dispatch_plan(run_cfg, cfg, lambda model: motion.plan_to_point(
+        np.asarray(target.target_base_m), model, cfg, normal_base=np.asarray(target.normal_base),
+        standoff_m=target.standoff_m))
+
+
+QUADRANT = Stage(
+    name="quadrant", run=_run_quadrant, outputs={"answer": QuadrantAnswer, "modellog": ModelLog},
+    inputs=("input.image",), slot="quadrant", reads=("task",),
+    doc="wheel picture + request -> a quadrant from the closed label set, or not_recognized")
+
+CENTROID = Stage(
+    name="centroid", run=_run_centroid, outputs={"target": PointTarget}, inputs=("quadrant.answer",),
+    reads=("wheel",),
+    doc="quadrant -> its centroid on the wheel by symmetry (base frame)")
+
+
+def capture_image(src: CaptureSource):
+    """(H, W, 3) uint8 RGB from the configured source."""
+    from twinframe.hardware import camera
+    if src.image is not None:
+        return camera.capture_image(str(src.image))
+    if src.camera is not None:
+        return camera.capture_image(int(src.camera))
+    return camera.capture_image(src.server, timeout_s=src.timeout_s)
+
+
+def _pointing_ingest(cfg, store: ArtifactStore) -> dict[str, str]:
+    rgb = capture_image(cfg.capture)
+    return {"input.image": store.put_artifact(Picture(rgb, "capture"), meta={"stage": "input", "output": "image"})}
+
+
+def _pointing_summary(cfg, get: Callable[[str], Any]) -> dict:
+    out: dict = {}
+    answer = get("quadrant.answer")
+    if answer is not None:
+        out["quadrant"] = answer.label
+        out["answer"] = {"raw": answer.raw_answer, "reason": answer.reason, "backend": answer.backend}
+    target = get("centroid.target")
+    if target is not None:
+        out["target_base"] = list(target.target_base_m)
+    out |= dispatch_summary(cfg, get)
+    return out
+
+
+POINTING = FlowDef(
+    name="pointing",
+    stages=(QUADRANT, CENTROID, dispatch_stage("centroid.target", _run_point_dispatch)),
+    slots=backends.POINTING_SLOTS,
+    ingest=_pointing_ingest,
+    summarize=_pointing_summary,
+    extra_fields={"capture": (CaptureSource, ...), "wheel": (WheelConfig, WheelConfig()),
+                  "arm": (Optional[arm_config_model()], None)},
+)

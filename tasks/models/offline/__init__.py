@@ -1,0 +1,1 @@
+"""Offline default backends: each computes its answer with no key, GPU or download."""

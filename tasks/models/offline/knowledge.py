@@ -1,0 +1,219 @@
+"""Offline interpret backend: a task knowledge base (configs/knowledge/*.yaml) with paraphrase matching.
+
+Matching: the request and every example phrasing are reduced to concept tokens (light stemming,
+then the knowledge base's synonym lists map words and two-word phrases to concepts, so "cup" and
+"mug", "desk" and "table" meet), then compared by TF-IDF cosine over concept unigrams and bigrams,
+blended with a character n-gram TF-IDF that tolerates typos. The best task must clear a floor and
+beat the runner-up by a margin; otherwise the request is unmatched or ambiguous and the error names
+the closest tasks.
+"""
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Optional
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.core.resources import data_path
+from twinframe.core.artifacts import FeatureType, TaskSpec
+
+DEFAULT_KNOWLEDGE_DIR = data_path("knowledge")
+
+_STOPWORDS = frozenset(
+    "a an the this that these those my your our some any of in into on onto to for with from at by "
+    "please can could would you me i it its is are be and or then now just up out over".split())
+_SUFFIXES = ("ing", "ed", "es", "s")
+
+
+class KnowledgeTask(BaseModel):
+    """One task of the knowledge base, as written in configs/knowledge/*.yaml."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    id: str = Field(pattern=r"^[a-z0-9_]+$")
+    tool: str
+    target: str
+    action: str
+    feature: str
+    feature_key: str
+    feature_type: FeatureType
+    examples: list[str] = Field(min_length=1)
+    image_prompt: str
+    detection_query: str
+
+
+class _KnowledgeFile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    tasks: list[KnowledgeTask] = []
+    synonyms: dict[str, list[str]] = {}
+
+
+@dataclass(frozen=True)
+class Match:
+    task: KnowledgeTask
+    score: float
+    phrase: str
+
+
+class KnowledgeBase:
+    """Tasks and synonyms loaded from every YAML file of one folder."""
+
+    def __init__(self, tasks: list[KnowledgeTask], synonyms: dict[str, list[str]], fingerprint: str):
+        self.tasks = tasks
+        self.fingerprint = fingerprint
+        self._concepts = _build_concept_map(synonyms)
+        self._docs: list[tuple[KnowledgeTask, str, str]] = []
+        for t in tasks:
+            for ex in t.examples:
+                self._docs.append((t, ex, self.concepts(ex)))
+        from sklearn.feature_extraction.text import TfidfVectorizer   # slow import, only when used
+
+        self._word = TfidfVectorizer(ngram_range=(1, 2), token_pattern=r"\S+", sublinear_tf=True)
+        self._word_matrix = self._word.fit_transform([d[2] for d in self._docs])
+        self._char = TfidfVectorizer(analyzer="char_wb", ngram_range=(3, 4), sublinear_tf=True)
+        self._char_matrix = self._char.fit_transform([_normalise(d[1]) for d in self._docs])
+
+    @classmethod
+    def load(cls, folder: Path) -> "KnowledgeBase":
+        files = sorted(Path(folder).glob("*.yaml"))
+        if not files:
+            raise ConfigError(f"knowledge base folder {folder} has no *.yaml files; point "
+                              "backends.interpret.path at a folder like configs/knowledge")
+        tasks: list[KnowledgeTask] = []
+        synonyms: dict[str, list[str]] = {}
+        for f in files:
+            text = f.read_bytes()
+            try:
+                kf = _KnowledgeFile.model_validate(yaml.safe_load(text) or {})
+            except (yaml.YAMLError, ValidationError) as e:
+                raise ConfigError(f"knowledge base file {f.name} is not valid: {e}") from None
+            tasks += kf.tasks
+            for concept, words in kf.synonyms.items():
+                synonyms.setdefault(concept, []).extend(words)
+        ids = [t.id for t in tasks]
+        dupes = sorted({i for i in ids if ids.count(i) > 1})
+        if dupes:
+            raise ConfigError(f"knowledge base {folder} defines task ids more than once: {', '.join(dupes)}")
+        return cls(tasks, synonyms, folder_fingerprint(folder))
+
+    def concepts(self, text: str) -> str:
+        """Text -> space-separated concept tokens (synonyms mapped, stopwords dropped)."""
+        words = _content_words(text)
+        out: list[str] = []
+        i = 0
+        while i < len(words):
+            for n in (3, 2, 1):             # longest phrase first: "make a hole" before "hole"
+                key = " ".join(words[i:i + n])
+                if len(words) - i >= n and key in self._concepts:
+                    out += self._concepts[key]
+                    i += n
+                    break
+            else:
+                out.append(words[i])
+                i += 1
+        return " ".join(out)
+
+    def rank(self, request: str) -> list[Match]:
+        """Every task with its best score over its examples, best first."""
+        from sklearn.metrics.pairwise import cosine_similarity
+
+        word = cosine_similarity(self._word.transform([self.concepts(request)]), self._word_matrix)[0]
+        char = cosine_similarity(self._char.transform([_normalise(request)]), self._char_matrix)[0]
+        sims = 0.75 * word + 0.25 * char
+        best: dict[str, Match] = {}
+        for (task, phrase, _), s in zip(self._docs, sims):
+            if task.id not in best or s > best[task.id].score:
+                best[task.id] = Match(task, float(s), phrase)
+        return sorted(best.values(), key=lambda m: -m.score)
+
+
+class KnowledgeInterpreter:
+    """The `knowledge` backend of the interpret slot."""
+
+    class Settings(BaseModel):
+        model_config = ConfigDict(frozen=True, extra="forbid")
+        kind: Literal["knowledge"] = "knowledge"
+        path: Optional[Path] = None          # folder of *.yaml; None = the project's configs/knowledge
+        min_score: float = Field(0.35, gt=0, le=1)
+        min_margin: float = Field(0.04, ge=0, le=1)
+
+    def __init__(self, settings: "KnowledgeInterpreter.Settings"):
+        self.settings = settings
+        self.kb = KnowledgeBase.load(settings.path or DEFAULT_KNOWLEDGE_DIR)
+
+    @classmethod
+    def fingerprint_settings(cls, settings: "KnowledgeInterpreter.Settings") -> str:
+        """Part of the cache key, cheap to compute: editing the knowledge base re-runs interpret."""
+        return folder_fingerprint(settings.path or DEFAULT_KNOWLEDGE_DIR)
+
+    def interpret(self, request: str) -> TaskSpec:
+        if not request.strip():
+            raise ConfigError("task: the request is empty; say what to do, e.g. task: \"please put a nail in the wall\"")
+        ranked = self.rank(request)
+        top = ranked[0]
+        closest = ", ".join(f"{m.task.id} ({m.score:.2f}, e.g. \"{m.phrase}\")" for m in ranked[:3])
+        how = ("add an example phrasing or a new task to a file in configs/knowledge/ "
+               "(see configs/knowledge/README.md), or choose another interpret backend")
+        if top.score < self.settings.min_score:
+            raise PipelineError(f"interpret: no task in the knowledge base matches \"{request}\" "
+                                f"(best score {top.score:.2f} < min_score {self.settings.min_score}); "
+                                f"closest: {closest}; {how}")
+        runner_up = next((m for m in ranked[1:] if _differs(m.task, top.task)), None)
+        if runner_up and top.score - runner_up.score < self.settings.min_margin:
+            raise PipelineError(f"interpret: \"{request}\" is ambiguous between {top.task.id} ({top.score:.2f}) "
+                                f"and {runner_up.task.id} ({runner_up.score:.2f}); say which object or "
+                                f"action you mean, or {how}")
+        t = top.task
+        return TaskSpec(request=request, task_id=t.id, tool=t.tool, target=t.target, action=t.action,
+                        feature=t.feature, feature_key=t.feature_key, feature_type=t.feature_type,
+                        image_prompt=t.image_prompt, detection_query=t.detection_query,
+                        match_score=round(top.score, 4), matched_phrase=top.phrase, backend="knowledge")
+
+    def rank(self, request: str) -> list[Match]:
+        return self.kb.rank(request)
+
+
+def folder_fingerprint(folder: Path) -> str:
+    h = hashlib.sha256()
+    for f in sorted(Path(folder).glob("*.yaml")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _differs(a: KnowledgeTask, b: KnowledgeTask) -> bool:
+    """Two tasks are a real ambiguity only if they would produce different features."""
+    return (a.tool, a.feature_key) != (b.tool, b.feature_key)
+
+
+def _normalise(text: str) -> str:
+    return " ".join(re.findall(r"[a-z]+", text.lower()))
+
+
+def _content_words(text: str) -> list[str]:
+    return [_stem(w) for w in _normalise(text).split() if w not in _STOPWORDS]
+
+
+def _stem(word: str) -> str:
+    for suf in _SUFFIXES:
+        if len(word) > len(suf) + 2 and word.endswith(suf):
+            return word[: -len(suf)]
+    return word
+
+
+def _build_concept_map(synonyms: dict[str, list[str]]) -> dict[str, list[str]]:
+    """word or two-word phrase (stemmed) -> the concepts it stands for (a word may serve several)."""
+    out: dict[str, list[str]] = {}
+    for concept, words in synonyms.items():
+        token = "C_" + concept
+        for w in [concept.replace("_", " "), *words]:
+            key = " ".join(_content_words(w))
+            if key and token not in out.setdefault(key, []):
+                out[key].append(token)
+    return out
+
+
+__all__ = ["KnowledgeInterpreter", "KnowledgeBase", "KnowledgeTask", "Match", "DEFAULT_KNOWLEDGE_DIR"]

@@ -1,0 +1,173 @@
+"""Task relations of the procedural twin: where the target stands, where the tool's feature meets it, camera hints.
+
+Each relation places the target in the scene (Z up) and the tool's feature frame against the target's anchor
+(the hammer's striking face on the nail head, the mug's bottom on the table top, ...). The tool pose follows as
+tool2scene = feature2scene @ inv(feature2tool). Camera hints say from where the feature is best seen, as the
+text-to-image prompt asks ("the flat striking face oriented towards the camera").
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+from twinframe.core.lazy import lazy_import
+trimesh = lazy_import("trimesh")    # loaded on first use
+
+from twinframe.tasks.shapes.catalog import PartedMesh
+from twinframe.tasks.shapes.prims import frame, tube
+
+Placement = tuple[np.ndarray, np.ndarray]          # (target2scene, feature2scene), both (4, 4)
+# What flows from one object to the other where they do not touch (water, coffee, salt): named part meshes
+# made from the posed tool, the posed target and feature2scene.
+Medium = Callable[[PartedMesh, PartedMesh, np.ndarray], list[tuple[str, "trimesh.Trimesh"]]]
+
+
+@dataclass(frozen=True)
+class Relation:
+    """One task relation: the placement and where the four cameras gather."""
+
+    tool: str
+    target: str
+    feature_key: str
+    place: Callable[[PartedMesh, PartedMesh, float], Placement]   # (tool, target, gap_m) -> placement
+    elevation_deg: float          # camera elevation above the look-at point's horizontal
+    azimuth_deg: float            # centre of the four views' azimuths about +Z (0 = from +X)
+    view_fraction: float          # radius shown around the look-at point, as a fraction of the tool's size
+    look_bias: float              # look-at point from the feature origin (0) towards the tool's centre (1)
+    medium: Optional[Medium] = None   # the stream or grains that link tool and target, part of the target side
+
+
+def _anchor(target: PartedMesh, key: str, target2scene: np.ndarray) -> np.ndarray:
+    return target2scene @ target.features[key].feature2object
+
+
+def _hammer_nail(tool, target, gap):
+    t2s = np.eye(4)
+    a = _anchor(target, "head_top", t2s)
+    return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (-1, 0, 0))
+
+
+def _mug_table(tool, target, gap):
+    t2s = np.eye(4)
+    a = _anchor(target, "top", t2s)
+    tw = 0.5 * np.ptp(target.vertices[:, 1])
+    R = 0.5 * np.ptp(tool.vertices[tool.part == tool.part_id("base")][:, 0])
+    origin = a[:3, 3] + np.array([0.0, -(tw - 1.6 * R), gap])      # near the front edge (-Y) of the table
+    return t2s, frame(origin, -a[:3, 2], (np.cos(np.radians(30)), np.sin(np.radians(30)), 0))
+
+
+def _mug_bottle(tool, target, gap):
+    f = tool.features["opening"]
+    H = f.feature2object[2, 3]
+    spout = target.features["spout"].feature2object
+    tilt = np.radians(118)                                          # bottle axis from +Z towards +X
+    spout2scene = frame((0.004, 0.0, H + gap + 0.025), (np.sin(tilt), 0, np.cos(tilt)), (0, 1, 0))
+    t2s = spout2scene @ np.linalg.inv(spout)
+    return t2s, frame((0, 0, H), (0, 0, 1), (0, 1, 0))
+
+
+def _mug_bowl(tool, target, gap):
+    t2s = np.eye(4)
+    a = _anchor(target, "opening", t2s)
+    rb = 0.5 * np.ptp(target.vertices[:, 0])
+    tilt = np.radians(118)
+    n = np.array([np.sin(tilt), 0, np.cos(tilt)])
+    origin = a[:3, 3] + np.array([-0.35 * rb, 0.0, 0.045 + gap])
+    return t2s, frame(origin, n, (0, 0, 1))
+
+
+def _screwdriver_screw(tool, target, gap):
+    t2s = np.eye(4)
+    a = _anchor(target, "head_top", t2s)
+    return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (1, 0, 0))
+
+
+def _knife_bread(tool, target, gap):
+    t2s = np.eye(4)
+    a = _anchor(target, "top", t2s)
+    return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (0, 1, 0))
+
+
+def _spatula_pancake(tool, target, gap):
+    t2s = np.eye(4)
+    R = 0.5 * np.ptp(target.vertices[:, 0])
+    return t2s, frame((-R, 0.0, -gap), (0, 0, 1), (1, 0, 0))
+
+
+def _salt_plate(tool, target, gap):
+    t2s = np.eye(4)
+    a = _anchor(target, "top", t2s)
+    tilt = np.radians(45)                                           # top tipped towards the -Y cameras
+    n = np.array([0.0, -np.sin(tilt), -np.cos(tilt)])
+    return t2s, frame(a[:3, 3] + np.array([0, 0, 0.075 + gap]), n, (1, 0, 0))
+
+
+def _drill_board(tool, target, gap):
+    t2s = np.eye(4)                                                 # board lying flat, drilled from above
+    a = _anchor(target, "face", t2s)
+    return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (-1, 0, 0))
+
+
+def _bezier(p0, c, p1, n: int = 16) -> np.ndarray:
+    t = np.linspace(0, 1, n)[:, None]
+    return (1 - t) ** 2 * p0 + 2 * (1 - t) * t * c + t ** 2 * p1
+
+
+def _water_into_mug(tool_s, target_s, feature2scene):
+    """A stream from the bottle's spout into the mug's opening, ending just above the rim plane."""
+    spout = target_s.features["spout"].feature2object
+    p0, d0 = spout[:3, 3], spout[:3, 2]
+    o = feature2scene[:3, 3]
+    h = d0 - feature2scene[:3, 2] * (d0 @ feature2scene[:3, 2])
+    h /= np.linalg.norm(h)
+    p1 = o + 0.2 * tool_s.features["opening"].extent_m * h + 0.002 * feature2scene[:3, 2]
+    c = p0 + d0 * 0.5 * np.linalg.norm(p1 - p0)
+    return [("water", tube(_bezier(p0, c, p1), np.linspace(0.0028, 0.002, 16), 10))]
+
+
+def _coffee_into_bowl(tool_s, target_s, feature2scene):
+    """Coffee leaving the mug's lip (the lowest point of the rim) and falling into the bowl."""
+    o, n = feature2scene[:3, 3], feature2scene[:3, 2]
+    down = np.array([0, 0, -1.0]) - n * (-n[2])
+    down /= np.linalg.norm(down)
+    p0 = o + 0.5 * tool_s.features["opening"].extent_m * down + 0.002 * n
+    floor = target_s.vertices[:, 2].min() + 0.02
+    p1 = np.array([p0[0] + 0.012 * np.sign(n[0] + 1e-9), p0[1], floor])
+    c = p0 + 0.4 * (p0[2] - floor) * (0.5 * n + np.array([0, 0, -0.5]))
+    return [("coffee", tube(_bezier(p0, c, p1), np.linspace(0.0028, 0.0022, 16), 10))]
+
+
+def _salt_onto_plate(tool_s, target_s, feature2scene):
+    """Salt grains falling from the shaker's top down to the plate."""
+    o, n = feature2scene[:3, 3], feature2scene[:3, 2]
+    r = 0.35 * tool_s.features["dispensing_top"].extent_m
+    a, b = feature2scene[:3, 0], feature2scene[:3, 1]
+    top = target_s.features["top"].feature2object[2, 3]
+    rng = np.random.default_rng(11)                     # the same grain pattern for every seed
+    grains = []
+    for i in range(28):
+        ang, rad = rng.uniform(0, 2 * np.pi), r * np.sqrt(rng.uniform())
+        fall = (o[2] - top) * (i / 27.0) ** 1.5
+        spread = 1.0 + 8.0 * fall
+        p = o + 0.003 * n + spread * rad * (np.cos(ang) * a + np.sin(ang) * b) - np.array([0, 0, fall])
+        p[2] = max(p[2], top + 0.001)
+        g = trimesh.creation.icosphere(subdivisions=1, radius=0.0009)
+        g.apply_translation(p)
+        grains.append(("salt", g))
+    return grains
+
+
+RELATIONS: dict[tuple[str, str, str], Relation] = {
+    (r.tool, r.target, r.feature_key): r for r in (
+        Relation("hammer", "nail", "striking_face", _hammer_nail, -40.0, -90.0, 0.32, 0.35),
+        Relation("mug", "table", "bottom", _mug_table, 9.0, -90.0, 0.75, 0.9),
+        Relation("mug", "bottle", "opening", _mug_bottle, 42.0, -90.0, 0.95, 0.3, _water_into_mug),
+        Relation("mug", "bowl", "opening", _mug_bowl, 12.0, 0.0, 0.95, 0.3, _coffee_into_bowl),
+        Relation("screwdriver", "screw", "tip", _screwdriver_screw, 18.0, -90.0, 0.32, 0.2),
+        Relation("knife", "bread", "cutting_edge", _knife_bread, 22.0, 0.0, 0.42, 0.35),
+        Relation("spatula", "pancake", "blade", _spatula_pancake, 38.0, -90.0, 0.45, 0.3),
+        Relation("salt_shaker", "plate", "dispensing_top", _salt_plate, 4.0, -90.0, 1.0, 0.3, _salt_onto_plate),
+        Relation("power_drill", "wood_board", "chuck_tip", _drill_board, 15.0, -90.0, 0.45, 0.3),
+    )
+}

@@ -1,0 +1,1 @@
+"""Pictures people look at: detection overlays and contact sheets, the frame over the cloud."""

@@ -1,0 +1,1 @@
+"""Registration of the twin onto the real cloud: preparation, twin sampling, alignment, baselines."""

@@ -1,0 +1,256 @@
+"""The twin's own feature frame, from its labels completed by its geometry (DESIGN.md conventions).
+
+A labelled patch lifted from one twin image is often one-sided or partial (half a mug's bottom, one
+bevel of a knife's edge, one side of a drill's chuck), so the patch only says which feature it is:
+plane -> the patch's plane, grown over the twin's coplanar surface connected to it, origin at the
+middle of that face; edge -> the patch's line, z from the nearby material to the edge, the edge run
+along the twin's outermost profile, origin halfway along it; vertex -> the axis of the twin's
+material around the patch (through its middle), origin at the front-most surface on that axis.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from twinframe.core.errors import ConfigError
+from twinframe.core.artifacts import TwinFeature
+from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
+from twinframe.core.lazy import lazy_import
+
+o3d = lazy_import("open3d")
+
+
+def twin_feature_frame(twin: TwinFeature) -> tuple[np.ndarray, float]:
+    """(4, 4) feature2twin and the feature's size in metres (plane: largest span, edge: length, vertex: 0)."""
+    T, extent, _ = complete_feature(twin)
+    return T, extent
+
+
+def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tuple[np.ndarray, float, np.ndarray]:
+    """feature2twin (4, 4), the feature's size (m) and the completed feature surface (K, 3) twin frame:
+    the whole face, the edge's strip, the tip's end, whatever part of it the labels covered. `sample`,
+    the twin's hull point cloud when the caller has it, saves sampling the surface again."""
+    v, f, area, face_n, face_label = mesh_faces(twin)
+    size = float(np.linalg.norm(v.max(0) - v.min(0)))
+    if sample is None:
+        sample = sample_twin(twin, float(np.clip(size / 150.0, 0.0008, 0.003)), max_points=20000)
+    scene = sample.scene
+    S, S_n = sample.points, sample.normals
+    spacing = float(np.sqrt(area.sum() / max(len(S), 1)))
+    idx = np.flatnonzero(face_label)
+    L = L_n = np.zeros((0, 3))
+    if len(idx):
+        L, L_n = _exposed_sample(scene, v, f, area, face_n, idx, 16 * area[idx].sum() / spacing ** 2, 4000, size, 2)
+    fp = np.asarray(twin.feature_points, np.float64).reshape(-1, 3)
+    fp_n = None
+    if len(fp) >= 10:
+        closest = scene.compute_closest_points(o3d.core.Tensor(fp.astype(np.float32)))
+        fp_n = face_n[closest["primitive_ids"].numpy().astype(np.int64)]
+    if len(L) < 10:
+        if fp_n is None:
+            raise ConfigError(f"register: the twin labels {int((np.asarray(twin.mesh.part) == 1).sum())} feature "
+                              f"vertices and has {len(fp)} feature points; expected a labelled feature (check reconstruct)")
+        L, L_n = fp, fp_n
+    centre = S.mean(0)
+    o = L_n.mean(0)
+    if np.linalg.norm(o) < 0.15 and fp_n is not None:          # a plate labelled on both sides: the image's side
+        o = fp_n.mean(0)
+    if np.linalg.norm(o) < 1e-6:
+        o = L.mean(0) - centre
+    o = o / np.linalg.norm(o)
+    if twin.feature_type == "plane":
+        near = cKDTree(L).query(S, distance_upper_bound=0.003)[0] < np.inf      # the flat face beside the labels
+        return _plane(np.concatenate([L, S[near]]), np.concatenate([L_n, S_n[near]]), S, S_n, o, spacing, size,
+                      (v, f, area, face_n))
+    if twin.feature_type == "edge":
+        return _edge(L, S, o, centre, spacing, size)
+    return _vertex(L, S, S_n, o, size)
+
+
+def _plane(L, L_n, S, S_n, o, spacing, size, mesh):
+    z = _dominant_normal(L_n, o)                                # a flat face beats the curved walls around it
+    seed, seed_n = L, L_n
+    tol = max(0.001, 0.005 * size)
+    for _ in range(2):                                          # the face that looks along z, at its own level
+        keep = seed_n @ z > np.cos(np.radians(15))              # (labels spilt onto a lower ledge are dropped)
+        if keep.sum() < 10:
+            break
+        d = seed[keep] @ z
+        hist, edges = np.histogram(d, bins=max(1, int(np.ceil(np.ptp(d) / tol))))
+        mode = 0.5 * (edges[np.argmax(hist)] + edges[np.argmax(hist) + 1])
+        keep[keep] = np.abs(d - mode) < 1.5 * tol
+        seed, seed_n = seed[keep], seed_n[keep]
+        if np.ptp(seed, axis=0).max() > 3 * spacing:
+            z = _smallest_axis(seed, z)
+    c = seed.mean(0)
+    level = float(np.median((seed - c) @ z))
+    cand = (np.abs((S - c) @ z - level) < tol) & (S_n @ z > np.cos(np.radians(20)))
+    pts = np.concatenate([seed, S[cand]])
+    face = pts[_connected_to(pts, len(seed), 2.5 * spacing)]
+    if len(face) >= 10:
+        z = _smallest_axis(face, z)
+        face = _densify(face, z, c, level, tol, spacing, mesh)
+    fc = face.mean(0)
+    x = _orthogonal(np.linalg.eigh(np.cov((face - fc).T))[1][:, 2], z)
+    y = np.cross(z, x)
+    u, w = (face - fc) @ x, (face - fc) @ y
+    d = (face - fc) @ z
+    origin = fc + x * 0.5 * (u.max() + u.min()) + y * 0.5 * (w.max() + w.min()) + z * float(np.percentile(d, 97))
+    return _matrix(x, z, origin), float(max(np.ptp(u), np.ptp(w))), face
+
+
+def _edge(L, S, o, centre, spacing, size):
+    c = L.mean(0)
+    evecs = np.linalg.eigh(np.cov((L - c).T))[1]
+    x = evecs[:, 2] * (1.0 if evecs[:, 2] @ (c - centre) >= 0 else -1.0)      # heel (near the body) to tip
+    t_lab = (L - c) @ x
+    rho = float(np.clip(0.05 * size, 0.008, 0.02))
+    rel = S - c
+    tau = rel @ x
+    perp = rel - np.outer(tau, x)
+    dist = np.linalg.norm(perp, axis=1)
+    near = (dist < rho) & (tau > t_lab.min() - rho) & (tau < t_lab.max() + rho)
+    z = _orthogonal(-perp[near].mean(0), x) if near.sum() >= 10 and np.linalg.norm(perp[near].mean(0)) > 1e-4 \
+        else _orthogonal(o, x)
+    y = np.cross(z, x)
+    zeta, eta = rel @ z, rel @ y
+    band = float(np.clip(0.02 * size, 0.003, 0.01))
+    strip = (np.abs(eta) < band) & (dist < 2 * rho)
+    width = max(0.002, 2 * spacing)
+    bins = np.floor(tau[strip] / width).astype(np.int64)
+    if not len(bins):
+        return _matrix(x, z, c), float(np.ptp(t_lab)), L
+    lo_bin = bins.min()
+    outer = np.full(bins.max() - lo_bin + 1, np.nan)
+    np.fmax.at(outer, bins - lo_bin, zeta[strip])
+    lab_bins = np.arange(int(np.floor(t_lab.min() / width)), int(np.floor(t_lab.max() / width)) + 1) - lo_bin
+    lab_bins = lab_bins[(lab_bins >= 0) & (lab_bins < len(outer))]
+    level = float(np.nanmedian(outer[lab_bins])) if len(lab_bins) and np.isfinite(outer[lab_bins]).any() \
+        else float(np.nanmax(outer))
+    on = np.isfinite(outer) & (np.abs(outer - level) < 0.003)
+    first = last = int(lab_bins[len(lab_bins) // 2]) if len(lab_bins) else int(np.nanargmax(outer))
+    for step in (-1, 1):
+        k, gap = first if step < 0 else last, 0
+        while 0 <= k + step < len(outer) and gap <= 1:
+            k += step
+            if on[k]:
+                gap = 0
+                first, last = min(first, k), max(last, k)
+            elif np.isfinite(outer[k]):
+                break
+            else:
+                gap += 1
+    lo_t, hi_t = (first + lo_bin) * width, (last + lo_bin + 1) * width
+    run = strip & (tau >= lo_t) & (tau < hi_t) & (zeta > level - 0.003)
+    mid = 0.5 * (tau[run].min() + tau[run].max()) if run.any() else 0.5 * (lo_t + hi_t)
+    origin = c + x * mid + z * level + y * float(np.median(eta[run])) if run.any() else c + x * mid + z * level
+    if not run.any():
+        return _matrix(x, z, origin), float(hi_t - lo_t), L
+    return _matrix(x, z, origin), float(np.ptp(tau[run])), S[run]
+
+
+def _vertex(L, S, S_n, o, size):
+    c = L.mean(0)
+    span = float(np.linalg.norm(np.ptp(L, axis=0)))
+    rho = float(np.clip(2 * span, 0.02, 0.04))
+    ball = np.linalg.norm(S - c, axis=1) < rho
+    if ball.sum() < 10:
+        ball = np.argsort(np.linalg.norm(S - c, axis=1))[:50]
+    m, a = S[ball].mean(0), _axis_of_revolution(S_n[ball])
+    for _ in range(2):                 # the material in a slab around the patch is symmetric about the axis
+        rel = S - m
+        t = rel @ a
+        tc = float((c - m) @ a)
+        slab = (np.abs(t - tc) < rho) & (np.linalg.norm(rel - np.outer(t, a), axis=1) < 2 * rho)
+        if slab.sum() < 10:
+            break
+        m, a = S[slab].mean(0), _axis_of_revolution(S_n[slab])
+    along = float((c - m) @ a)
+    z = a if (along if abs(along) > 1e-3 else float(o @ a)) >= 0 else -a    # toward the end the patch lies at
+    pts = np.concatenate([S, L])
+    rel = pts - m
+    t = rel @ z
+    lat = np.linalg.norm(rel - np.outer(t, z), axis=1)
+    lab_rel = L - m
+    lab_lat = np.linalg.norm(lab_rel - np.outer(lab_rel @ z, z), axis=1)
+    r_lat = max(0.003, 1.2 * float(np.percentile(lab_lat, 90)))
+    front = float(t[lat < r_lat].max()) if (lat < r_lat).any() else float(t.max())
+    sel = S[ball]
+    x = _orthogonal(np.linalg.eigh(np.cov((sel - sel.mean(0)).T))[1][:, 1], z)
+    tip = pts[(lat < r_lat) & (t > front - max(0.004, r_lat))]
+    return _matrix(x, z, m + z * front), 0.0, tip if len(tip) >= 3 else L
+
+
+def _densify(face, z, c, level, tol, spacing, mesh):
+    """The face resampled densely from the mesh triangles that lie in it (its middle to a fraction of the
+    hull sample's spacing); triangles buried inside other parts are left out by staying near the samples."""
+    v, f, area, face_n = mesh
+    g = v[f].mean(1)
+    tri = np.flatnonzero((np.abs((g - c) @ z - level) < tol) & (face_n @ z > np.cos(np.radians(20))))
+    if not len(tri):
+        return face
+    d, _ = cKDTree(face).query(g[tri], distance_upper_bound=1.5 * spacing)
+    tri = tri[np.isfinite(d)]
+    if area[tri].sum() <= 0:
+        return face
+    n = int(np.clip(16 * area[tri].sum() / spacing ** 2, 200, 6000))
+    pts, _ = sample_faces(v, f, area, tri, n, 3)
+    return np.concatenate([face, pts])
+
+
+def _axis_of_revolution(normals: np.ndarray) -> np.ndarray:
+    """The direction most perpendicular to the surface normals: the axis of a shaft, a chuck, a tip."""
+    return np.linalg.eigh(normals.T @ normals)[1][:, 0]
+
+
+def _dominant_normal(normals: np.ndarray, toward: np.ndarray, cone_deg: float = 10.0) -> np.ndarray:
+    """The normal direction shared by the most samples (a flat face's), among those facing `toward`."""
+    cands = normals[normals @ toward > -0.2]
+    if len(cands) < 3:
+        cands = normals
+    cands = cands[np.random.default_rng(0).choice(len(cands), min(400, len(cands)), replace=False)]
+    support = (cands @ normals.T > np.cos(np.radians(cone_deg))).sum(1)
+    best = cands[int(np.argmax(support))]
+    near = normals[normals @ best > np.cos(np.radians(cone_deg))]
+    n = near.mean(0)
+    return n / np.linalg.norm(n)
+
+
+def _exposed_sample(scene, v, f, area, face_n, idx, n, cap, size, seed):
+    n = int(np.clip(n, 300, cap))
+    pts, pick = sample_faces(v, f, area, idx, n, seed)
+    normals = face_n[pick]
+    keep = exposed(scene, pts, normals, size)
+    if keep.sum() < 10:
+        return pts, normals
+    return pts[keep], normals[keep]
+
+
+def _connected_to(points: np.ndarray, n_seed: int, radius: float) -> np.ndarray:
+    """(N,) bool: points linked (steps < radius) to any of the first n_seed points."""
+    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    n = len(points)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    return np.isin(label, np.unique(label[:n_seed]))
+
+
+def _smallest_axis(pts: np.ndarray, toward: np.ndarray) -> np.ndarray:
+    e = np.linalg.eigh(np.cov((pts - pts.mean(0)).T))[1][:, 0]
+    return e if e @ toward >= 0 else -e
+
+
+def _matrix(x, z, origin) -> np.ndarray:
+    x = _orthogonal(x, z)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
+    return T
+
+
+def _orthogonal(v: np.ndarray, z: np.ndarray) -> np.ndarray:
+    x = np.asarray(v, float) - (np.asarray(v, float) @ z) * z
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    return x / np.linalg.norm(x)

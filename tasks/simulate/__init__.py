@@ -1,0 +1,1 @@
+"""Simulated data with ground truth: depth-camera captures of meshes, colour-wheel images, measures."""
