@@ -2,15 +2,20 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test lint bench clean
 setup:
 	@bash scripts/setup.sh
 
 demo: setup
 	@$(VENV)/bin/twinframe run configs/hammer_nail.yaml
 
-test: setup
+test: setup lint
 	@$(PY) -m pytest
+
+# The layers (import-linter contracts in pyproject.toml) and pyflakes/pycodestyle errors.
+lint: setup
+	@$(VENV)/bin/lint-imports --no-cache >/dev/null || $(VENV)/bin/lint-imports --no-cache
+	@$(VENV)/bin/ruff check --quiet .
 
 bench: setup
 	@for b in benchmarks/*.py; do $(PY) $$b || exit 1; done

@@ -26,6 +26,7 @@ from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct  # noqa: 
 from twinframe.tasks.score import ScoreConfig, score  # noqa: E402
 from twinframe.tasks.segment import SegmentConfig, segment  # noqa: E402
 from twinframe.tasks.twin import TwinConfig, make_twins  # noqa: E402
+from twinframe.flows.pipelines.slots import default_backend
 
 TASKS = [
     ("hammer_nail", "hammer", "nail", "striking_face", "plane", "the hammer surface which touches the nail"),
@@ -49,19 +50,19 @@ def task_spec(task_id, tool, target, feature_key, feature_type, query) -> TaskSp
 def run_one(spec: TaskSpec, seed: int, size: int) -> dict:
     t = {}
     t0 = time.perf_counter()
-    twins = make_twins(spec, TwinConfig(seed=seed, image_size_px=size))
+    twins = make_twins(spec, TwinConfig(seed=seed, image_size_px=size), default_backend('twin'))
     t["twin"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    dets = detect(twins, spec, DetectConfig())
+    dets = detect(twins, spec, DetectConfig(), default_backend('detect'))
     t["detect"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    masks = segment(twins, dets, SegmentConfig())
+    masks = segment(twins, dets, SegmentConfig(), default_backend('segment'))
     t["segment"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    scores = score(twins, masks, spec, ScoreConfig())
+    scores = score(twins, masks, spec, ScoreConfig(), default_backend('score'))
     t["score"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    feat = reconstruct(twins, masks, scores, ReconstructConfig())
+    feat = reconstruct(twins, masks, scores, ReconstructConfig(), default_backend('reconstruct'))
     t["reconstruct"] = time.perf_counter() - t0
     i = scores.chosen
     gt = twins.views[i].part_id == twins.scene.feature_part

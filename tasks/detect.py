@@ -1,7 +1,6 @@
 """detect: twin images + the TaskSpec's relation query -> a box (or a reason) per image (seed 000, Figure 2 step 3)."""
 from __future__ import annotations
 
-from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -16,11 +15,8 @@ class DetectConfig(BaseModel):
     min_confidence: float = Field(0.05, ge=0.0, le=1.0)
 
 
-def detect(twins: TwinSet, spec: TaskSpec, cfg: DetectConfig, backend: Optional[DetectBackend] = None) -> Detections:
-    """Boxes of the task-relevant region per view; backend None = the offline contact-geometry detector."""
-    if backend is None:
-        from twinframe.tasks.models.offline.contact_geometry import ContactGeometryDetector
-        backend = ContactGeometryDetector(ContactGeometryDetector.Settings())
+def detect(twins: TwinSet, spec: TaskSpec, cfg: DetectConfig, backend: DetectBackend) -> Detections:
+    """Boxes of the task-relevant region per view."""
     found = backend.detect(twins, spec)
     boxes = []
     for b in found.boxes:

@@ -1,7 +1,6 @@
 """reconstruct: the chosen twin image's mask -> the twin tool mesh with its feature labelled, in the twin's frame."""
 from __future__ import annotations
 
-from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -18,11 +17,8 @@ class ReconstructConfig(BaseModel):
 
 
 def reconstruct(twins: TwinSet, masks: Masks, scores: Scores, cfg: ReconstructConfig,
-                backend: Optional[ReconstructBackend] = None) -> TwinFeature:
-    """Twin mesh (part 1 = feature) and feature points; backend None = the offline depth-lift."""
-    if backend is None:
-        from twinframe.tasks.models.offline.depth_lift import DepthLift
-        backend = DepthLift(DepthLift.Settings())
+                backend: ReconstructBackend) -> TwinFeature:
+    """Twin mesh (part 1 = feature) and feature points."""
     out = backend.reconstruct(twins, masks, scores)
     n = len(out.feature_points)
     if n < cfg.min_feature_points:

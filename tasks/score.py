@@ -1,7 +1,6 @@
 """score: the four candidate masks -> a score in [0, 1] and a reason each, and the chosen one (seed 000, stage 2)."""
 from __future__ import annotations
 
-from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -18,11 +17,8 @@ class ScoreConfig(BaseModel):
 
 
 def score(twins: TwinSet, masks: Masks, spec: TaskSpec, cfg: ScoreConfig,
-          backend: Optional[ScoreBackend] = None) -> Scores:
-    """Scores of every candidate (all kept, with reasons); backend None = the offline geometric-quality scorer."""
-    if backend is None:
-        from twinframe.tasks.models.offline.geometric_quality import GeometricQualityScorer
-        backend = GeometricQualityScorer(GeometricQualityScorer.Settings())
+          backend: ScoreBackend) -> Scores:
+    """Scores of every candidate (all kept, with reasons)."""
     if all(m is None for m in masks.masks):
         why = "; ".join(f"view {i}: {r}" for i, r in enumerate(masks.reasons))
         raise PipelineError(f"score: none of the {len(masks.masks)} twin views has a mask ({why}); the feature was "

@@ -1,10 +1,6 @@
 """segment: twin images + boxes -> one binary mask per image, or a reason where there is none (Figure 2 step 4)."""
 from __future__ import annotations
 
-from typing import Callable, Optional
-
-import numpy as np
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.artifacts import Detections, Masks, TwinSet
@@ -19,12 +15,9 @@ class SegmentConfig(BaseModel):
 
 
 def segment(twins: TwinSet, detections: Detections, cfg: SegmentConfig,
-            backend: Optional[SegmentBackend] = None) -> Masks:
-    """Masks from the boxes; backend None = the offline GrabCut segmenter. A view without a usable box gets
+            backend: SegmentBackend) -> Masks:
+    """Masks from the boxes. A view without a usable box gets
     no mask and the reason, never an error for the whole run."""
-    if backend is None:
-        from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
-        backend = GrabCutSegmenter(GrabCutSegmenter.Settings())
     out = backend.segment(twins, detections)
     masks, reasons = [], []
     for i, (m, r) in enumerate(zip(out.masks, out.reasons)):
@@ -35,22 +28,3 @@ def segment(twins: TwinSet, detections: Detections, cfg: SegmentConfig,
             masks.append(m)
             reasons.append(r)
     return Masks(tuple(masks), tuple(reasons), out.backend)
-
-
-def segment_each_box(twins: TwinSet, detections: Detections,
-                     one: Callable[[np.ndarray, tuple], tuple[Optional[np.ndarray], str]], kind: str) -> Masks:
-    """The box-prompt loop every segmenter shares: `one(rgb, box_xyxy) -> (mask or None, reason)` per
-    view that has a box; a view without one gets no mask and the detector's reason."""
-    boxes = {b.view: b for b in detections.boxes}
-    masks: list[Optional[np.ndarray]] = []
-    reasons: list[str] = []
-    for i, view in enumerate(twins.views):
-        b = boxes.get(i)
-        if b is None or b.box_xyxy is None:
-            masks.append(None)
-            reasons.append(f"no box for view {i}: {b.reason if b else 'the detector returned none'}")
-            continue
-        mask, reason = one(view.rgb, b.box_xyxy)
-        masks.append(mask)
-        reasons.append(reason)
-    return Masks(tuple(masks), tuple(reasons), kind)

@@ -1,7 +1,6 @@
 """twin: TaskSpec -> four digital-twin images of the tool in its task context (seed 000, Figure 2 step 2)."""
 from __future__ import annotations
 
-from typing import Optional
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -50,9 +49,6 @@ class TwinConfig(BaseModel):
         return self
 
 
-def make_twins(spec: TaskSpec, cfg: TwinConfig, backend: Optional[TwinBackend] = None) -> TwinSet:
-    """The four twin views for the task; backend None = the offline procedural twin with its defaults."""
-    if backend is None:
-        from twinframe.tasks.models.offline.procedural import ProceduralTwin
-        backend = ProceduralTwin(ProceduralTwin.Settings())
+def make_twins(spec: TaskSpec, cfg: TwinConfig, backend: TwinBackend) -> TwinSet:
+    """The four twin views for the task."""
     return backend.make_twins(spec, cfg)

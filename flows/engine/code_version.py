@@ -10,7 +10,6 @@ from __future__ import annotations
 import ast
 import hashlib
 import importlib.util
-import inspect
 import types
 from functools import lru_cache
 from typing import Any, Callable, Iterable

@@ -2,20 +2,21 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, ClassVar, Callable, Optional
+from typing import Any, Callable, Optional
 
 from pydantic import BaseModel, ConfigDict, model_validator
 
 from twinframe.flows.pipelines import slots as backends
 from twinframe.flows.pipelines.config import arm_config_model
-from twinframe.core.errors import PipelineError
 from twinframe.flows.engine.runner import FlowDef
 from twinframe.flows.pipelines.common import dispatch_plan, dispatch_stage, dispatch_summary
 from twinframe.flows.pipelines.modellog import with_log
 from twinframe.flows.engine.stage import Stage
 from twinframe.flows.engine.store import ArtifactStore
-from twinframe.core.artifacts import JsonArtifact, ModelLog, Picture, register_type
-from twinframe.tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_axes, quadrant_centroid
+from twinframe.core.artifacts import ModelLog, Picture
+from twinframe.tasks import pointing
+from twinframe.tasks.pointing import PointTarget, QuadrantAnswer
+from twinframe.tasks.wheel import WheelConfig
 
 
 class CaptureSource(BaseModel):
@@ -35,55 +36,12 @@ class CaptureSource(BaseModel):
         return self
 
 
-@register_type
-class QuadrantAnswer(JsonArtifact):
-    """The quadrant a backend named for the request, normalised to the closed label set."""
-
-    type_name: ClassVar[str] = "quadrant"
-    request: str
-    label: str                             # one of QUADRANT_LABELS or "not_recognized"
-    raw_answer: str
-    reason: str = ""
-    backend: str = ""
-
-
-@register_type
-class PointTarget(JsonArtifact):
-    """Where to point, in the arm's base frame: the quadrant's centroid by the wheel's symmetry."""
-
-    type_name: ClassVar[str] = "pointtarget"
-    label: str
-    target_base_m: tuple[float, float, float]
-    normal_base: tuple[float, float, float]
-    standoff_m: float
-
-
 def _run_quadrant(inputs, cfg, backend, run_cfg):
-    image = inputs["input.image"].rgb
-    reason = ""
-    if hasattr(backend, "analyse"):
-        analysis = backend.analyse(image, run_cfg.task)
-        raw, reason = analysis.label, analysis.reason
-    else:
-        raw = backend.quadrant(image, run_cfg.task)
-    label = normalize_quadrant(raw)
-    kind = getattr(getattr(backend, "settings", None), "kind", "")
-    return with_log(backend, {"answer": QuadrantAnswer(request=run_cfg.task, label=label, raw_answer=str(raw),
-                                                       reason=reason, backend=kind)})
+    return with_log(backend, {"answer": pointing.name_quadrant(inputs["input.image"].rgb, run_cfg.task, backend)})
 
 
 def _run_centroid(inputs, cfg, backend, run_cfg):
-    answer = inputs["quadrant.answer"]
-    if answer.label == NOT_RECOGNIZED:
-        raise PipelineError(f"quadrant: the {answer.backend or 'quadrant'} backend answered {answer.raw_answer!r} for "
-                            f"\"{answer.request}\", which is not one of {', '.join(QUADRANT_LABELS)}"
-                            f"{' (' + answer.reason + ')' if answer.reason else ''}; nothing was sent to the arm. "
-                            "Ask again naming a colour on the wheel, or try another quadrant backend.")
-    wheel = run_cfg.wheel
-    target = quadrant_centroid(answer.label, wheel)
-    _, _, normal = quadrant_axes(wheel)
-    return {"target": PointTarget(label=answer.label, target_base_m=tuple(float(x) for x in target),
-                                  normal_base=tuple(float(x) for x in normal), standoff_m=wheel.standoff_m)}
+    return {"target": pointing.centroid_target(inputs["quadrant.answer"], run_cfg.wheel)}
 
 
 def _run_point_dispatch(inputs, cfg, backend, run_cfg):

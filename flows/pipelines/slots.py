@@ -32,6 +32,13 @@ POINTING_SLOTS: dict[str, dict[str, type]] = {
 }
 
 
+def default_backend(slot: str):
+    """The offline default of `slot` with its default settings: what a config that names no backend gets."""
+    table = FEATURE_SLOTS.get(slot) or POINTING_SLOTS[slot]
+    cls = next(iter(table.values()))
+    return cls(cls.Settings())
+
+
 def all_kinds() -> set[str]:
     return {kind for slots in (FEATURE_SLOTS, POINTING_SLOTS) for table in slots.values() for kind in table}
 

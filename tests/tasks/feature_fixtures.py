@@ -3,6 +3,7 @@ from functools import lru_cache
 
 from twinframe.core.artifacts import TaskSpec
 from twinframe.tasks.twin import TwinConfig, make_twins
+from twinframe.flows.pipelines.slots import default_backend
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
                  "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex"}
@@ -17,6 +18,6 @@ def spec_for(tool: str, target: str, feature_key: str) -> TaskSpec:
 
 @lru_cache(maxsize=8)
 def twins_for(tool: str, target: str, feature_key: str, seed: int = 0, size: int = 256):
-    return make_twins(spec_for(tool, target, feature_key), TwinConfig(seed=seed, image_size_px=size))
+    return make_twins(spec_for(tool, target, feature_key), TwinConfig(seed=seed, image_size_px=size), default_backend('twin'))
 
 

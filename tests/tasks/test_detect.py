@@ -10,6 +10,7 @@ from twinframe.tasks.detect import DetectConfig, detect
 from twinframe.tasks.models.offline.contact_geometry import ContactGeometryDetector
 from twinframe.tasks.models.offline.procedural import look_at, render_views
 from twinframe.tasks.twin import TwinConfig
+from twinframe.flows.pipelines.slots import default_backend
 from tests.tasks.feature_fixtures import spec_for, twins_for
 
 HAMMER = ("hammer", "nail", "striking_face")
@@ -17,7 +18,7 @@ HAMMER = ("hammer", "nail", "striking_face")
 
 def test_boxes_hold_the_contact_part_in_every_view():
     twins = twins_for(*HAMMER)
-    dets = detect(twins, spec_for(*HAMMER), DetectConfig())
+    dets = detect(twins, spec_for(*HAMMER), DetectConfig(), default_backend('detect'))
     assert dets.backend == "contact-geometry" and dets.query == spec_for(*HAMMER).detection_query
     assert [b.view for b in dets.boxes] == [0, 1, 2, 3]
     for b, v in zip(dets.boxes, twins.views):
@@ -45,14 +46,14 @@ def test_a_hidden_view_gets_no_box_and_a_reason():
     cam = Camera(v0.K, look_at(above, tool2scene[:3, 3]), v0.width, v0.height)
     hidden = render_views(twins, [cam], TwinConfig(image_size_px=256))[0]
     twins2 = dataclasses.replace(twins, views=twins.views[:3] + (hidden,))
-    dets = detect(twins2, spec_for(*HAMMER), DetectConfig())
+    dets = detect(twins2, spec_for(*HAMMER), DetectConfig(), default_backend('detect'))
     assert dets.boxes[3].box_xyxy is None and dets.boxes[3].confidence == 0.0
     assert dets.boxes[3].reason.startswith("hidden")
     assert all(b.box_xyxy is not None for b in dets.boxes[:3])
 
 
 def test_min_confidence_drops_weak_boxes_with_their_reason():
-    dets = detect(twins_for(*HAMMER), spec_for(*HAMMER), DetectConfig(min_confidence=0.999))
+    dets = detect(twins_for(*HAMMER), spec_for(*HAMMER), DetectConfig(min_confidence=0.999), default_backend('detect'))
     assert all(b.box_xyxy is None for b in dets.boxes)
     assert all("min_confidence" in b.reason for b in dets.boxes)
 
@@ -60,4 +61,4 @@ def test_min_confidence_drops_weak_boxes_with_their_reason():
 def test_twins_without_a_scene_mesh_are_a_clear_error():
     twins = dataclasses.replace(twins_for(*HAMMER), scene_mesh=None)
     with pytest.raises(PipelineError, match="no scene mesh"):
-        detect(twins, spec_for(*HAMMER), DetectConfig())
+        detect(twins, spec_for(*HAMMER), DetectConfig(), default_backend('detect'))

@@ -15,6 +15,7 @@ from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
 from twinframe.tasks.score import ScoreConfig, score
 from twinframe.tasks.segment import SegmentConfig, segment
 from twinframe.tasks.twin import TwinConfig, make_twins
+from twinframe.flows.pipelines.slots import default_backend
 
 KNOWLEDGE = Path(__file__).resolve().parents[2] / "configs" / "knowledge"
 
@@ -34,11 +35,11 @@ def test_knowledge_base_task_finds_its_feature_on_the_twin(task):
                     action=task["action"], feature=task["feature"], feature_key=task["feature_key"],
                     feature_type=task["feature_type"], image_prompt=task["image_prompt"],
                     detection_query=task["detection_query"])
-    twins = make_twins(spec, TwinConfig(seed=1, image_size_px=384))
-    dets = detect(twins, spec, DetectConfig())
-    masks = segment(twins, dets, SegmentConfig())
-    scores = score(twins, masks, spec, ScoreConfig())
-    feat = reconstruct(twins, masks, scores, ReconstructConfig())
+    twins = make_twins(spec, TwinConfig(seed=1, image_size_px=384), default_backend('twin'))
+    dets = detect(twins, spec, DetectConfig(), default_backend('detect'))
+    masks = segment(twins, dets, SegmentConfig(), default_backend('segment'))
+    scores = score(twins, masks, spec, ScoreConfig(), default_backend('score'))
+    feat = reconstruct(twins, masks, scores, ReconstructConfig(), default_backend('reconstruct'))
     fp = twins.scene.feature_part
     chosen = twins.views[scores.chosen]
     assert iou(masks.masks[scores.chosen], chosen.part_id == fp) >= 0.7

@@ -6,6 +6,7 @@ from twinframe.tasks.detect import DetectConfig, detect
 from twinframe.tasks.pictures.overlays import contact_sheet, overlay
 from twinframe.tasks.score import ScoreConfig, score
 from twinframe.tasks.segment import SegmentConfig, segment
+from twinframe.flows.pipelines.slots import default_backend
 from tests.tasks.feature_fixtures import spec_for, twins_for
 
 KEY = ("screwdriver", "screw", "tip")
@@ -13,9 +14,9 @@ KEY = ("screwdriver", "screw", "tip")
 
 def _run():
     twins = twins_for(*KEY)
-    dets = detect(twins, spec_for(*KEY), DetectConfig())
-    masks = segment(twins, dets, SegmentConfig())
-    return twins, dets, masks, score(twins, masks, spec_for(*KEY), ScoreConfig())
+    dets = detect(twins, spec_for(*KEY), DetectConfig(), default_backend('detect'))
+    masks = segment(twins, dets, SegmentConfig(), default_backend('segment'))
+    return twins, dets, masks, score(twins, masks, spec_for(*KEY), ScoreConfig(), default_backend('score'))
 
 
 def test_overlay_draws_box_and_mask():

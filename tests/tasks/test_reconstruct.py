@@ -8,6 +8,7 @@ from twinframe.core.artifacts import CandidateScore, Masks, Scores, TwinFeature
 from twinframe.tasks.models.offline.depth_lift import tool_mesh
 from twinframe.tasks.models.offline.procedural import raycasting_scene
 from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
+from twinframe.flows.pipelines.slots import default_backend
 from tests.tasks.feature_fixtures import twins_for
 
 HAMMER = ("hammer", "nail", "striking_face")
@@ -31,7 +32,7 @@ def _feature_part_distance(twins, pts_tool):
 def test_lifted_points_and_labels_sit_on_the_feature_part_in_the_twin_frame():
     twins = twins_for(*HAMMER)
     masks = Masks(tuple(v.part_id == twins.scene.feature_part for v in twins.views), ("",) * 4, "t")
-    feat = reconstruct(twins, masks, _scores(1), ReconstructConfig())
+    feat = reconstruct(twins, masks, _scores(1), ReconstructConfig(), default_backend('reconstruct'))
     assert feat.view == 1 and feat.feature_type == "plane" and feat.backend == "depth-lift"
     assert np.mean(_feature_part_distance(twins, feat.feature_points) < 1e-3) > 0.99
     labelled = feat.mesh.vertices[feat.mesh.part == 1]
@@ -47,14 +48,14 @@ def test_points_off_the_tool_are_dropped():
     fp = twins.scene.feature_part
     masks = Masks(tuple((v.part_id == fp) | np.isin(v.part_id, twins.scene.target_parts) for v in twins.views),
                   ("",) * 4, "t")
-    feat = reconstruct(twins, masks, _scores(0), ReconstructConfig())
+    feat = reconstruct(twins, masks, _scores(0), ReconstructConfig(), default_backend('reconstruct'))
     assert np.mean(_feature_part_distance(twins, feat.feature_points) < 2.5e-3) > 0.97
 
 
 def test_twin_feature_round_trips_through_ply():
     twins = twins_for(*HAMMER)
     masks = Masks(tuple(v.part_id == twins.scene.feature_part for v in twins.views), ("",) * 4, "t")
-    feat = reconstruct(twins, masks, _scores(2), ReconstructConfig())
+    feat = reconstruct(twins, masks, _scores(2), ReconstructConfig(), default_backend('reconstruct'))
     back = TwinFeature.from_parts(feat.parts())
     assert np.allclose(back.feature_points, feat.feature_points) and np.array_equal(back.mesh.part, feat.mesh.part)
 
@@ -63,4 +64,4 @@ def test_a_chosen_view_without_a_mask_is_a_clear_error():
     twins = twins_for(*HAMMER)
     masks = Masks((None,) * 4, ("no box for view 0: hidden",) * 4, "t")
     with pytest.raises(PipelineError, match="chosen view 0 has no mask"):
-        reconstruct(twins, masks, _scores(0), ReconstructConfig())
+        reconstruct(twins, masks, _scores(0), ReconstructConfig(), default_backend('reconstruct'))

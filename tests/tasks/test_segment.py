@@ -7,6 +7,7 @@ from twinframe.tasks.detect import DetectConfig, detect
 from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
 from twinframe.tasks.segment import SegmentConfig, segment
 from twinframe.tasks.simulate.ground_truth import mask_iou as iou
+from twinframe.flows.pipelines.slots import default_backend
 from tests.tasks.feature_fixtures import spec_for, twins_for
 
 
@@ -31,7 +32,7 @@ def _synthetic(n_views=4):
 def test_grabcut_cuts_the_boxed_surface_from_its_neighbours():
     twins, disc = _synthetic(1)
     dets = Detections(query="q", boxes=[ViewBox(view=0, box_xyxy=(41, 51, 79, 89), confidence=1.0)])
-    masks = segment(twins, dets, SegmentConfig())
+    masks = segment(twins, dets, SegmentConfig(), default_backend('segment'))
     assert masks.backend == "grabcut"
     assert iou(masks.masks[0], disc) > 0.9
 
@@ -43,7 +44,7 @@ def test_missing_and_degenerate_boxes_get_reasons_not_errors():
         ViewBox(view=1, box_xyxy=(50, 50, 51, 90), confidence=0.5),             # one pixel wide
         ViewBox(view=2, box_xyxy=(400, 300, 500, 400), confidence=0.5),         # outside the image
         ViewBox(view=3, box_xyxy=(41, 51, 79, 89), confidence=0.9)])
-    masks = segment(twins, dets, SegmentConfig())
+    masks = segment(twins, dets, SegmentConfig(), default_backend('segment'))
     assert masks.masks[0] is None and "hidden: 3 px visible" in masks.reasons[0]
     assert masks.masks[1] is None and "degenerate box" in masks.reasons[1]
     assert masks.masks[2] is None and "degenerate box" in masks.reasons[2]
@@ -53,14 +54,14 @@ def test_missing_and_degenerate_boxes_get_reasons_not_errors():
 def test_a_box_of_white_background_only_gives_no_mask():
     twins, _ = _synthetic(1)
     dets = Detections(query="q", boxes=[ViewBox(view=0, box_xyxy=(2, 2, 15, 15), confidence=0.5)])
-    masks = segment(twins, dets, SegmentConfig())
+    masks = segment(twins, dets, SegmentConfig(), default_backend('segment'))
     assert masks.masks[0] is None and "white background" in masks.reasons[0]
 
 
 def test_min_mask_px_drops_tiny_masks():
     twins, _ = _synthetic(1)
     dets = Detections(query="q", boxes=[ViewBox(view=0, box_xyxy=(41, 51, 79, 89), confidence=1.0)])
-    masks = segment(twins, dets, SegmentConfig(min_mask_px=100000))
+    masks = segment(twins, dets, SegmentConfig(min_mask_px=100000), default_backend('segment'))
     assert masks.masks[0] is None and "min_mask_px" in masks.reasons[0]
 
 
@@ -68,7 +69,7 @@ def test_min_mask_px_drops_tiny_masks():
                                  ("screwdriver", "screw", "tip")])
 def test_twin_masks_follow_the_feature_part(key):
     twins = twins_for(*key)
-    masks = segment(twins, detect(twins, spec_for(*key), DetectConfig()), SegmentConfig(),
+    masks = segment(twins, detect(twins, spec_for(*key), DetectConfig(), default_backend("detect")), SegmentConfig(),
                     GrabCutSegmenter(GrabCutSegmenter.Settings(iterations=4)))
     ious = [iou(m, v.part_id == twins.scene.feature_part) for m, v in zip(masks.masks, twins.views) if m is not None]
     assert len(ious) >= 3 and np.median(ious) > 0.8
@@ -77,5 +78,5 @@ def test_twin_masks_follow_the_feature_part(key):
 def test_masks_are_deterministic():
     key = ("spatula", "pancake", "blade")
     twins = twins_for(*key)
-    dets = detect(twins, spec_for(*key), DetectConfig())
-    assert segment(twins, dets, SegmentConfig()).parts() == segment(twins, dets, SegmentConfig()).parts()
+    dets = detect(twins, spec_for(*key), DetectConfig(), default_backend('detect'))
+    assert segment(twins, dets, SegmentConfig(), default_backend('segment')).parts() == segment(twins, dets, SegmentConfig(), default_backend('segment')).parts()

@@ -11,6 +11,7 @@ from twinframe.core.artifacts import TaskSpec, TwinSet
 from twinframe.tasks.models.offline.procedural import ProceduralTwin, raycasting_scene
 from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
 from twinframe.tasks.twin import TwinConfig, make_twins
+from twinframe.flows.pipelines.slots import default_backend
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
                  "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex"}
@@ -35,7 +36,7 @@ def test_config_fixes_four_views_and_is_frozen():
 
 @pytest.mark.parametrize("key", list(RELATIONS))
 def test_views_carry_consistent_depth_parts_and_cameras(key):
-    twins = make_twins(spec_for(*key), TwinConfig(image_size_px=128, seed=2))
+    twins = make_twins(spec_for(*key), TwinConfig(image_size_px=128, seed=2), default_backend('twin'))
     assert len(twins.views) == 4
     sc = twins.scene
     assert sc.feature_part in sc.tool_parts and not set(sc.tool_parts) & set(sc.target_parts)
@@ -62,7 +63,7 @@ def test_views_carry_consistent_depth_parts_and_cameras(key):
 @pytest.mark.parametrize("key", list(RELATIONS))
 def test_tool_feature_meets_the_target(key):
     cfg = TwinConfig(image_size_px=64, seed=5)
-    twins = make_twins(spec_for(*key), cfg)
+    twins = make_twins(spec_for(*key), cfg, default_backend('twin'))
     mesh, sc = twins.scene_mesh, twins.scene
     on_target = np.isin(mesh.part, sc.target_parts)
     scene = raycasting_scene(mesh.vertices, mesh.faces[np.all(on_target[mesh.faces], axis=1)])
@@ -82,15 +83,15 @@ def test_tool_feature_meets_the_target(key):
 
 def test_deterministic_for_a_seed_and_varies_between_seeds():
     spec = spec_for("hammer", "nail", "striking_face")
-    a = make_twins(spec, TwinConfig(image_size_px=96, seed=7)).parts()
-    b = make_twins(spec, TwinConfig(image_size_px=96, seed=7)).parts()
-    c = make_twins(spec, TwinConfig(image_size_px=96, seed=8)).parts()
+    a = make_twins(spec, TwinConfig(image_size_px=96, seed=7), default_backend('twin')).parts()
+    b = make_twins(spec, TwinConfig(image_size_px=96, seed=7), default_backend('twin')).parts()
+    c = make_twins(spec, TwinConfig(image_size_px=96, seed=8), default_backend('twin')).parts()
     assert a == b
     assert a["image_0.png"] != c["image_0.png"] and a["scene_mesh.ply"] != c["scene_mesh.ply"]
 
 
 def test_twinset_round_trips_through_its_parts():
-    twins = make_twins(spec_for("mug", "table", "bottom"), TwinConfig(image_size_px=64))
+    twins = make_twins(spec_for("mug", "table", "bottom"), TwinConfig(image_size_px=64), default_backend('twin'))
     back = TwinSet.from_parts(twins.parts())
     assert back.parts() == twins.parts()
     assert np.array_equal(back.views[2].part_id, twins.views[2].part_id)

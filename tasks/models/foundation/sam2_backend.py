@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import Detections, Masks, TwinSet
+from twinframe.tasks.models.box_prompts import segment_each_box
 
 _INSTALL = "pip install 'twinframe[sam2]'"
 
@@ -68,7 +69,6 @@ class Sam2Segmenter:
         return file_fingerprint(settings.checkpoint)
 
     def segment(self, twins: TwinSet, detections: Detections) -> Masks:
-        from twinframe.tasks.segment import segment_each_box
         return segment_each_box(twins, detections, self._one, self.settings.kind)
 
     def _one(self, rgb: np.ndarray, box) -> tuple[Optional[np.ndarray], str]:

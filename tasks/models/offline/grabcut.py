@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.artifacts import Detections, Masks, TwinSet
+from twinframe.tasks.models.box_prompts import segment_each_box
 
 
 HARD_SHARE = 0.1       # in-box colours found outside the box four times more often than inside are background
@@ -37,7 +38,6 @@ class GrabCutSegmenter:
         self.settings = settings or GrabCutSegmenter.Settings()
 
     def segment(self, twins: TwinSet, detections: Detections) -> Masks:
-        from twinframe.tasks.segment import segment_each_box
         return segment_each_box(twins, detections, self._one, self.settings.kind)
 
     def _one(self, rgb: np.ndarray, box) -> tuple[Optional[np.ndarray], str]:
