@@ -15,7 +15,7 @@ test: setup lint
 # The layers (import-linter contracts in pyproject.toml) and pyflakes/pycodestyle errors.
 lint: setup
 	@$(VENV)/bin/lint-imports --no-cache >/dev/null || $(VENV)/bin/lint-imports --no-cache
-	@$(VENV)/bin/ruff check --quiet .
+	@$(VENV)/bin/ruff check --quiet --output-format concise .
 
 bench: setup
 	@for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
