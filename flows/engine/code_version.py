@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import hashlib
 import importlib.util
+import inspect
 import types
 from functools import lru_cache
 from typing import Any, Callable, Iterable
@@ -17,9 +18,13 @@ from typing import Any, Callable, Iterable
 PROJECT = "twinframe"
 
 
-def code_version(declared: str, roots: Iterable[str]) -> str:
-    """`declared` (a stage's own version string) + the hash of the closure of `roots`."""
-    return f"{declared}+{source_hash(tuple(sorted(set(roots))))}"
+def code_version(declared: str, roots: Iterable[str], adapter: Callable | None = None) -> str:
+    """`declared` (a stage's own version string) + the hash of the closure of `roots` and of the adapter's own
+    source (the function a pipeline module defines: its module as a whole would root every stage at once)."""
+    h = source_hash(tuple(sorted(set(roots))))
+    if adapter is not None:
+        h = hashlib.sha256(h.encode() + _function_source(adapter)).hexdigest()[:12]
+    return f"{declared}+{h}"
 
 
 def roots_of(fn: Callable, *objects: Any) -> set[str]:
@@ -67,6 +72,13 @@ def cache_clear() -> None:
 
 
 # ---------------------------------------------------------------- private
+
+def _function_source(fn: Callable) -> bytes:
+    try:
+        return inspect.getsource(fn).encode()
+    except (OSError, TypeError):     # no source (a builtin, a lambda made in exec): its bytecode stands in
+        return getattr(fn, "__code__", None).co_code if hasattr(fn, "__code__") else repr(fn).encode()
+
 
 def _code_names(code: types.CodeType) -> Iterable[str]:
     yield from code.co_names

@@ -38,7 +38,7 @@ class Stage:
         """`version` + the hash of every project module the stage runs: its adapter, config and output
         types, the backend class chosen for its slot, and all they import."""
         roots = roots_of(self.run, *(t for t in (self.config, backend) if t is not None), *self.outputs.values())
-        return code_version(self.version, roots | set(self.code))
+        return code_version(self.version, roots | set(self.code), adapter=self.run)
 
 
 class StageFailed(Exception):
