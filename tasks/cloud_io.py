@@ -76,7 +76,12 @@ _PLY_SCALARS = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short
 
 
 def _read_ply(path: pathlib.Path) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-    """Vertex element of an ASCII or binary PLY; elements before it must be scalar-only."""
+    """Vertex element of an ASCII or binary PLY; elements before it must be scalar-only.
+
+    Read here, not by a library: Open3D's reader stops at an ASCII `inf` and leaves the rows it did not read
+    (and those of a truncated file) as uninitialised memory without an error; trimesh reads a truncated ASCII
+    body without a word and ASCII values at their declared float32 precision.
+    """
     data = path.read_bytes()
     if not data.startswith(b"ply"):
         raise ConfigError(f"{path.name!r} does not start with 'ply'; it is not a PLY file")

@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import FeatureFrame, TwinFeature
+from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 
 FEATURE_TYPES = ("plane", "edge", "vertex")
 
@@ -96,7 +97,7 @@ def _plane(pts, nrm, prior, seen_share, cfg):
         c = o0 + z0 * np.median(d)
         w = np.abs(d - np.median(d)) < 3 * cfg.plane_inlier_m
     inl = cand[w > 0.5] if (w > 0.5).sum() >= cfg.min_points else cand
-    x = _orthogonal(prior[:3, 0], z)
+    x = orthogonal_unit(prior[:3, 0], z)
     y = np.cross(z, x)
     # the patch's footprint: the face itself when it is well seen, else every labelled point (a thin
     # rim's top is a few noisy normals, its walls project onto the same ring)
@@ -123,14 +124,14 @@ def _plane(pts, nrm, prior, seen_share, cfg):
             n = n if n @ z >= 0 else -n
             if _angle(n, z) < 0.5 * cfg.max_refit_deg:
                 z = n
-                x = _orthogonal(x, z)
+                x = orthogonal_unit(x, z)
                 y = np.cross(z, x)
         layer = float(np.median((outer - origin) @ z))
     else:
         layer = float(np.median((inl - origin) @ z))
     origin = origin + z * layer
     residual = float(np.sqrt(np.mean(((inl - origin) @ z) ** 2)))
-    return _matrix(x, z, origin), residual, agree, len(inl), extent
+    return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(inl), extent
 
 
 def _edge(pts, every, prior, extent, cfg):
@@ -193,7 +194,7 @@ def _edge(pts, every, prior, extent, cfg):
     agree = 1.0
     if _angle(x, x0) > cfg.max_refit_deg or evals[2] < 4.0 * evals[1]:
         x, agree = x0, 0.8
-    z = _orthogonal(z0, x)
+    z = orthogonal_unit(z0, x)
     y = np.cross(z, x)
     t = (strip - c) @ x
     lo, hi = float(t.min()), float(t.max())
@@ -202,7 +203,7 @@ def _edge(pts, every, prior, extent, cfg):
     zz = (strip[slab] - c) @ z if slab.sum() >= 3 else (strip - c) @ z
     origin = c + x * mid + z * np.percentile(zz, 90) + y * float((o0 - c) @ y)
     residual = float(np.std(zz))
-    return _matrix(x, z, origin), residual, agree, len(strip), hi - lo
+    return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(strip), hi - lo
 
 
 def _vertex(pts, every, prior, tip_offset, cfg):
@@ -217,7 +218,7 @@ def _vertex(pts, every, prior, tip_offset, cfg):
     radius = max(cfg.vertex_radius_m, float(np.percentile(lab_lat, 90)) if len(lab_lat) >= 3 else 0.0)
     near = (lateral < radius) & (np.abs(d_all) < cfg.vertex_window_m)
     if near.sum() < 3:
-        return _matrix(prior[:3, 0], z0, o0), 0.0, 0.5, int(near.sum())
+        return frame_from_axes(o0, z0, prior[:3, 0], z_is_unit=True), 0.0, 0.5, int(near.sum())
     d = np.sort(d_all[near])
     top = d[-min(3, len(d))]
     front = d[d > top - 0.003]
@@ -233,7 +234,7 @@ def _vertex(pts, every, prior, tip_offset, cfg):
         across -= (across @ z0) * z0
         if np.linalg.norm(across) < radius:
             origin = origin + across
-    return _matrix(prior[:3, 0], z0, origin), spread, agree, int(near.sum())
+    return frame_from_axes(origin, z0, prior[:3, 0], z_is_unit=True), spread, agree, int(near.sum())
 
 
 def _robust_plane(pts, z0, o0, scale_floor, iterations: int = 8):
@@ -256,31 +257,11 @@ def _robust_plane(pts, z0, o0, scale_floor, iterations: int = 8):
 
 
 def _frame(T, feature_type, confidence, n_points, residual, extent) -> FeatureFrame:
-    T = _rigid(T)
+    T = frame_from_axes(T[:3, 3], T[:3, 2], T[:3, 0])      # the rotation made exactly orthonormal, z kept
     return FeatureFrame(feature_type=feature_type, origin=tuple(float(v) for v in T[:3, 3]),
                         x_axis=tuple(float(v) for v in T[:3, 0]), y_axis=tuple(float(v) for v in T[:3, 1]),
                         z_axis=tuple(float(v) for v in T[:3, 2]), confidence=float(np.clip(confidence, 0.0, 1.0)),
                         n_points=int(n_points), fit_residual_m=float(residual), extent_m=float(extent))
-
-
-def _matrix(x, z, origin) -> np.ndarray:
-    x = _orthogonal(x, z)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T
-
-
-def _rigid(T: np.ndarray) -> np.ndarray:
-    """T with its rotation block made exactly orthonormal and right-handed, z kept."""
-    z = T[:3, 2] / np.linalg.norm(T[:3, 2])
-    return _matrix(T[:3, 0], z, T[:3, 3])
-
-
-def _orthogonal(v: np.ndarray, z: np.ndarray) -> np.ndarray:
-    x = np.asarray(v, float) - (np.asarray(v, float) @ z) * z
-    if np.linalg.norm(x) < 1e-9:
-        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
-    return x / np.linalg.norm(x)
 
 
 def _angle(a: np.ndarray, b: np.ndarray) -> float:

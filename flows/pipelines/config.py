@@ -44,12 +44,8 @@ class RealObject(BaseModel):
     def _is_rigid(cls, v):
         if v is None:
             return v
-        import numpy as np
-        T = np.asarray(v, dtype=float)
-        if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]) or \
-                not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4):
-            raise ValueError("must be a 4x4 rigid transform (rotation, translation, last row 0 0 0 1)")
-        return v
+        from twinframe.core.geometry import require_rigid     # numpy: loaded only when a pose is given
+        return require_rigid(v)
 
 
 def arm_config_model():
@@ -228,6 +224,8 @@ def _unwrap_model(annotation):
 
 
 def _deep_copy(d):
+    """A copy of the dicts and lists of loaded YAML. Not copy.deepcopy: that keeps a YAML alias (`*name`) one
+    shared object, so `--set` on one place it is used would change every place."""
     if isinstance(d, dict):
         return {k: _deep_copy(v) for k, v in d.items()}
     if isinstance(d, list):

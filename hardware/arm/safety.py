@@ -10,6 +10,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from twinframe.core.artifacts import JsonArtifact, register_type
 from twinframe.core.errors import SafetyError
+from twinframe.core.geometry import require_rigid
 from twinframe.hardware.arm.kinematics import fk_points
 from twinframe.hardware.arm.model import ArmModel
 from twinframe.hardware.arm.servo import quantize_servo, servo_ranges, servo_to_joint
@@ -41,11 +42,7 @@ class MotionConfig(BaseModel):
     @field_validator("camera2base")
     @classmethod
     def _rigid(cls, v):
-        T = np.asarray(v, np.float64)
-        if T.shape != (4, 4) or not np.allclose(T[3], [0, 0, 0, 1]) or \
-                not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-4) or np.linalg.det(T[:3, :3]) < 0:
-            raise ValueError("must be a 4x4 rigid transform (rotation, translation, last row 0 0 0 1)")
-        return v
+        return require_rigid(v)
 
 
 class JointCommand(BaseModel):

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 
 from twinframe.core.artifacts import FeatureFrame, Picture
+from twinframe.core.geometry import look_rotation
 
 PANEL_PX = 480
 _GREY = np.array([190, 190, 195], np.float64)
@@ -37,12 +38,9 @@ def frame_picture(reg, frame: FeatureFrame) -> Picture:
 def _sensor_view(pts: np.ndarray) -> np.ndarray:
     """World-to-view rotation (rows: right, down, forward) of the sensor looking at the cloud's centre."""
     c = np.median(pts, axis=0) if len(pts) else np.array([0.0, 0.0, 1.0])
-    fwd = c / max(np.linalg.norm(c), 1e-9)
-    right = np.cross([0.0, 1.0, 0.0], fwd)
-    if np.linalg.norm(right) < 1e-6:
-        right = np.array([1.0, 0.0, 0.0])
-    right /= np.linalg.norm(right)
-    return np.stack([right, np.cross(fwd, right), fwd])
+    if not np.linalg.norm(c) > 1e-9:            # a cloud centred on the sensor: look along its optical axis
+        c = np.array([0.0, 0.0, 1.0])
+    return look_rotation(c, (0.0, -1.0, 0.0))     # the sensor's image-up is -y
 
 
 def _side_view(F: np.ndarray, sensor: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from twinframe.core.geometry import basis_across
 from twinframe.core.lazy import lazy_import
 
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
@@ -64,7 +65,7 @@ def view_hypotheses(twin: Side, scene, cloud: Side, n_views: int, n_rolls: int) 
     w = np.clip(twin.normals @ views.T, 0.0, None).T * vis                      # projected area weights
     q_mean = cloud.points.mean(0)
     u_c = -q_mean / np.linalg.norm(q_mean)
-    e1, e2 = _basis(u_c)
+    e1, e2 = basis_across(u_c)
     q2 = (cloud.points - q_mean) @ np.stack([e1, e2], 1)
     spread_c = float(np.trace(np.cov(q2.T)))
     s_all, R_all, t_all, view_of = [], [], [], []
@@ -73,7 +74,7 @@ def view_hypotheses(twin: Side, scene, cloud: Side, n_views: int, n_rolls: int) 
         if wk.sum() <= 0:
             continue
         m = (wk[:, None] * twin.points).sum(0) / wk.sum()
-        f1, f2 = _basis(v)
+        f1, f2 = basis_across(v)
         p2 = (twin.points - m) @ np.stack([f1, f2], 1)
         spread_t = float((wk * (p2 ** 2).sum(1)).sum() / wk.sum())
         s = np.sqrt(spread_c / max(spread_t, 1e-12))
@@ -292,13 +293,6 @@ def _add_prior(A, b, cur: Poses, prior: Poses, pivot, weight):
 
 def _gm(d, sigma):
     return 1.0 / (1.0 + (d / sigma) ** 2) ** 2
-
-
-def _basis(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    a = np.array([1.0, 0.0, 0.0]) if abs(v[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(v, a)
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(v, e1)
 
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

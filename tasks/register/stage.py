@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from twinframe.core.errors import PipelineError
 from twinframe.core import codec
 from twinframe.core.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, register_type
+from twinframe.core.geometry import frame_from_axes
 from twinframe.tasks.register.affine import similar
 from twinframe.tasks.register.align import Poses, Side, agreement, camera_weights, query
 from twinframe.tasks.register.default import align_default, local_radius
@@ -180,14 +181,7 @@ def carry_frame(twin2cloud: np.ndarray, feature2twin: np.ndarray, feature_type: 
     origin = A @ F[:3, 3] + t
     x = A @ F[:3, 0]
     z = np.linalg.inv(A).T @ F[:3, 2] if feature_type == "plane" else A @ F[:3, 2]
-    z /= np.linalg.norm(z)
-    x = x - (x @ z) * z
-    if np.linalg.norm(x) < 1e-9:
-        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T
+    return frame_from_axes(origin, z, x)
 
 
 def _patch_view(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:

@@ -16,6 +16,7 @@ from scipy.spatial import cKDTree
 
 from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import TwinFeature
+from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 from twinframe.core.lazy import lazy_import
 
@@ -93,12 +94,12 @@ def _plane(L, L_n, S, S_n, o, spacing, size, mesh):
         z = _smallest_axis(face, z)
         face = _densify(face, z, c, level, tol, spacing, mesh)
     fc = face.mean(0)
-    x = _orthogonal(np.linalg.eigh(np.cov((face - fc).T))[1][:, 2], z)
+    x = orthogonal_unit(np.linalg.eigh(np.cov((face - fc).T))[1][:, 2], z)
     y = np.cross(z, x)
     u, w = (face - fc) @ x, (face - fc) @ y
     d = (face - fc) @ z
     origin = fc + x * 0.5 * (u.max() + u.min()) + y * 0.5 * (w.max() + w.min()) + z * float(np.percentile(d, 97))
-    return _matrix(x, z, origin), float(max(np.ptp(u), np.ptp(w))), face
+    return frame_from_axes(origin, z, x, z_is_unit=True), float(max(np.ptp(u), np.ptp(w))), face
 
 
 def _edge(L, S, o, centre, spacing, size):
@@ -112,8 +113,8 @@ def _edge(L, S, o, centre, spacing, size):
     perp = rel - np.outer(tau, x)
     dist = np.linalg.norm(perp, axis=1)
     near = (dist < rho) & (tau > t_lab.min() - rho) & (tau < t_lab.max() + rho)
-    z = _orthogonal(-perp[near].mean(0), x) if near.sum() >= 10 and np.linalg.norm(perp[near].mean(0)) > 1e-4 \
-        else _orthogonal(o, x)
+    z = orthogonal_unit(-perp[near].mean(0), x) if near.sum() >= 10 and np.linalg.norm(perp[near].mean(0)) > 1e-4 \
+        else orthogonal_unit(o, x)
     y = np.cross(z, x)
     zeta, eta = rel @ z, rel @ y
     band = float(np.clip(0.02 * size, 0.003, 0.01))
@@ -121,7 +122,7 @@ def _edge(L, S, o, centre, spacing, size):
     width = max(0.002, 2 * spacing)
     bins = np.floor(tau[strip] / width).astype(np.int64)
     if not len(bins):
-        return _matrix(x, z, c), float(np.ptp(t_lab)), L
+        return frame_from_axes(c, z, x, z_is_unit=True), float(np.ptp(t_lab)), L
     lo_bin = bins.min()
     outer = np.full(bins.max() - lo_bin + 1, np.nan)
     np.fmax.at(outer, bins - lo_bin, zeta[strip])
@@ -147,8 +148,8 @@ def _edge(L, S, o, centre, spacing, size):
     mid = 0.5 * (tau[run].min() + tau[run].max()) if run.any() else 0.5 * (lo_t + hi_t)
     origin = c + x * mid + z * level + y * float(np.median(eta[run])) if run.any() else c + x * mid + z * level
     if not run.any():
-        return _matrix(x, z, origin), float(hi_t - lo_t), L
-    return _matrix(x, z, origin), float(np.ptp(tau[run])), S[run]
+        return frame_from_axes(origin, z, x, z_is_unit=True), float(hi_t - lo_t), L
+    return frame_from_axes(origin, z, x, z_is_unit=True), float(np.ptp(tau[run])), S[run]
 
 
 def _vertex(L, S, S_n, o, size):
@@ -178,9 +179,9 @@ def _vertex(L, S, S_n, o, size):
     r_lat = max(0.003, 1.2 * float(np.percentile(lab_lat, 90)))
     front = float(t[lat < r_lat].max()) if (lat < r_lat).any() else float(t.max())
     sel = S[ball]
-    x = _orthogonal(np.linalg.eigh(np.cov((sel - sel.mean(0)).T))[1][:, 1], z)
+    x = orthogonal_unit(np.linalg.eigh(np.cov((sel - sel.mean(0)).T))[1][:, 1], z)
     tip = pts[(lat < r_lat) & (t > front - max(0.004, r_lat))]
-    return _matrix(x, z, m + z * front), 0.0, tip if len(tip) >= 3 else L
+    return frame_from_axes(m + z * front, z, x, z_is_unit=True), 0.0, tip if len(tip) >= 3 else L
 
 
 def _densify(face, z, c, level, tol, spacing, mesh):
@@ -240,17 +241,3 @@ def _connected_to(points: np.ndarray, n_seed: int, radius: float) -> np.ndarray:
 def _smallest_axis(pts: np.ndarray, toward: np.ndarray) -> np.ndarray:
     e = np.linalg.eigh(np.cov((pts - pts.mean(0)).T))[1][:, 0]
     return e if e @ toward >= 0 else -e
-
-
-def _matrix(x, z, origin) -> np.ndarray:
-    x = _orthogonal(x, z)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T
-
-
-def _orthogonal(v: np.ndarray, z: np.ndarray) -> np.ndarray:
-    x = np.asarray(v, float) - (np.asarray(v, float) @ z) * z
-    if np.linalg.norm(x) < 1e-9:
-        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
-    return x / np.linalg.norm(x)

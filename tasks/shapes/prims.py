@@ -4,20 +4,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from twinframe.core.geometry import frame_from_axes as frame   # the shape modules build their frames as prims.frame
 from twinframe.core.lazy import lazy_import
 trimesh = lazy_import("trimesh")    # loaded on first use
-
-
-def frame(origin, z, x) -> np.ndarray:
-    """(4, 4) right-handed frame at `origin` with unit z along `z` and x along `x` made orthogonal to z."""
-    z = np.asarray(z, np.float64)
-    z = z / np.linalg.norm(z)
-    x = np.asarray(x, np.float64)
-    x = x - z * float(x @ z)
-    x = x / np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T
 
 
 def rot_y(angle_rad: float) -> np.ndarray:

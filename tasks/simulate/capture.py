@@ -10,6 +10,7 @@ import math
 from typing import Any
 
 import numpy as np
+from twinframe.core.geometry import basis_across, look_rotation
 from twinframe.core.lazy import lazy_import
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 from pydantic import BaseModel, ConfigDict, Field
@@ -84,14 +85,7 @@ def intrinsics(cfg: CaptureConfig) -> np.ndarray:
 
 def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
     """(4, 4) world2camera of an OpenCV camera at `eye` looking at `target` with image-up near `up`."""
-    z = np.asarray(target, float) - np.asarray(eye, float)
-    z /= np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, float))
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R = np.stack([x, y, z])                 # rows: camera axes in world coordinates
+    R = look_rotation(np.asarray(target, float) - np.asarray(eye, float), up)   # rows: camera axes in world coordinates
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = -R @ np.asarray(eye, float)
@@ -244,10 +238,7 @@ def _random_direction(rng: np.random.Generator, axis: np.ndarray | None, max_ang
     if axis is None:
         return _random_unit(rng) if max_angle_deg >= 180.0 else local
     a = np.asarray(axis, float) / np.linalg.norm(axis)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(a, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(a, e1)
+    e1, e2 = basis_across(a)
     return local[0] * e1 + local[1] * e2 + local[2] * a
 
 

@@ -1,10 +1,11 @@
 """Ground-truth measures for benchmarks and tests: mask IoU, lifted-point precision against the twin's
-part ids, and a frame built from an origin and two axes."""
+part ids, and frame_matrix (core.geometry's frame built from an origin and two axes)."""
 from __future__ import annotations
 
 import numpy as np
 
 from twinframe.core.artifacts import TwinFeature, TwinSet
+from twinframe.core.geometry import frame_from_axes as frame_matrix  # noqa: F401  (the name benchmarks and tests use)
 from twinframe.core.lazy import lazy_import
 
 o3d = lazy_import("open3d")
@@ -28,13 +29,3 @@ def lifted_point_precision(twins: TwinSet, feature: TwinFeature) -> float:
     face_part = mesh.part[mesh.faces[np.all(on_tool[mesh.faces], axis=1)][:, 0]]
     hit = raycasting_scene(v, f).compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))
     return float(np.mean(face_part[hit["primitive_ids"].numpy().astype(np.int64)] == twins.scene.feature_part))
-
-
-def frame_matrix(origin, z, x) -> np.ndarray:
-    """(4, 4) right-handed frame at `origin` with z along `z` and x along `x` made orthogonal to it."""
-    z = np.asarray(z, float) / np.linalg.norm(z)
-    x = np.asarray(x, float) - z * (np.asarray(x, float) @ z)
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, origin
-    return T

@@ -7,9 +7,6 @@ whichever model answers, so switching a slot between providers is a change of YA
 """
 from __future__ import annotations
 
-import hashlib
-import importlib
-import inspect
 from pathlib import Path
 from typing import Optional
 
@@ -18,6 +15,7 @@ import yaml
 
 from twinframe.core.errors import PipelineError
 from twinframe.core.artifacts import CandidateScore, Detections, Masks, Scores, TaskSpec, TwinSet, ViewBox
+from twinframe.core.fingerprint import source_fingerprint
 from twinframe.tasks.models.foundation import prompts
 from twinframe.tasks.models.foundation import replies
 from twinframe.tasks.models.foundation.http_client import ReplyError, ask_until_valid, truncate
@@ -174,12 +172,5 @@ def knowledge_vocabulary(folder: Optional[Path] = None) -> dict[str, list[str]]:
     return {" / ".join(keys): names}
 
 
-def source_fingerprint(modules) -> str:
-    h = hashlib.sha256()
-    for name in modules:
-        h.update(inspect.getsource(importlib.import_module(name)).encode())
-    return h.hexdigest()[:16]
-
-
 __all__ = ["ChatBackend", "ChatInterpreter", "ChatDetector", "ChatScorer", "ChatQuadrant", "overlay",
-           "knowledge_vocabulary", "source_fingerprint", "ReplyError", "truncate"]
+           "knowledge_vocabulary", "ReplyError", "truncate"]

@@ -145,8 +145,7 @@ class HttpClient:
     def _parse_ok(self, resp, entry: dict, key: Optional[str], raw_what: Optional[str]):
         if raw_what is not None:
             content = resp.content
-            entry["reply"] = {raw_what: {"sha256": hashlib.sha256(content).hexdigest(), "bytes": len(content)},
-                              "content_type": resp.headers.get("content-type", "")}
+            entry["reply"] = {raw_what: _digest(content), "content_type": resp.headers.get("content-type", "")}
             return content
         try:
             parsed = resp.json()
@@ -289,15 +288,20 @@ def _image_stub(v: str) -> dict:
         data = base64.b64decode(raw, validate=False)
     except (ValueError, TypeError):
         data = raw.encode()
-    return {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+    return _digest(data)
 
 
 def _describe_files(files) -> dict:
     out = {}
     for name, spec in (files or {}).items():
         content = spec[1] if isinstance(spec, tuple) else spec
-        out[name] = {"sha256": hashlib.sha256(content).hexdigest(), "bytes": len(content)}
+        out[name] = _digest(content)
     return out
+
+
+def _digest(data: bytes) -> dict:
+    """What an exchange record keeps of bytes it does not store: their sha256 and length."""
+    return {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
 
 
 def _json_or_text(text: str):

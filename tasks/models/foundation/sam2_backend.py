@@ -7,7 +7,6 @@ on the first segment call, on the CPU unless `device` says otherwise.
 """
 from __future__ import annotations
 
-import hashlib
 import importlib.util
 from pathlib import Path
 from typing import Literal, Optional
@@ -17,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import Detections, Masks, TwinSet
+from twinframe.core.fingerprint import file_fingerprint
 from twinframe.tasks.models.box_prompts import segment_each_box
 
 _INSTALL = "pip install 'twinframe[sam2]'"
@@ -106,18 +106,4 @@ class Sam2Segmenter:
         return self._predictor
 
 
-def file_fingerprint(path: Optional[Path]) -> str:
-    if path is None or not Path(path).is_file():
-        return "missing"
-    p = Path(path)
-    size = p.stat().st_size
-    h = hashlib.sha256(str(size).encode())
-    with p.open("rb") as f:
-        h.update(f.read(1 << 20))
-        if size > 2 << 20:
-            f.seek(-(1 << 20), 2)
-            h.update(f.read(1 << 20))
-    return h.hexdigest()[:16]
-
-
-__all__ = ["Sam2Segmenter", "file_fingerprint"]
+__all__ = ["Sam2Segmenter"]

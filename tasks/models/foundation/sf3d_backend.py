@@ -25,8 +25,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import Masks, Mesh, Scores, TwinFeature, TwinSet, TwinView
+from twinframe.core.fingerprint import file_fingerprint
 from twinframe.tasks.models.foundation.http_client import HttpClient, RemoteSettings, check_remote, require_modules
-from twinframe.tasks.models.foundation.sam2_backend import file_fingerprint
 
 _REPO = "github.com/Stability-AI/stable-fast-3d"
 

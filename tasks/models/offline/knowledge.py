@@ -9,7 +9,6 @@ the closest tasks.
 """
 from __future__ import annotations
 
-import hashlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.resources import data_path
 from twinframe.core.artifacts import FeatureType, TaskSpec
+from twinframe.core.fingerprint import folder_fingerprint
 
 DEFAULT_KNOWLEDGE_DIR = data_path("knowledge")
 
@@ -175,13 +175,6 @@ class KnowledgeInterpreter:
 
     def rank(self, request: str) -> list[Match]:
         return self.kb.rank(request)
-
-
-def folder_fingerprint(folder: Path) -> str:
-    h = hashlib.sha256()
-    for f in sorted(Path(folder).glob("*.yaml")):
-        h.update(f.name.encode() + b"\0" + f.read_bytes())
-    return h.hexdigest()[:16]
 
 
 def _differs(a: KnowledgeTask, b: KnowledgeTask) -> bool:

@@ -11,6 +11,7 @@ import difflib
 from typing import Literal
 
 import numpy as np
+from twinframe.core.geometry import look_rotation
 from twinframe.core.lazy import lazy_import
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 trimesh = lazy_import("trimesh")    # loaded on first use
@@ -271,10 +272,6 @@ def _cameras(rel: Relation, tool: PartedMesh, tool_s: PartedMesh, feature2scene:
 
 def _look_at(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(4, 4) cam2world, OpenCV axes: z towards the target, x right, y down, world +Z up in the image."""
-    z = target - pos
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0, 0, 1.0])
-    x /= np.linalg.norm(x)
     T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, pos
+    T[:3, :3], T[:3, 3] = look_rotation(target - pos, (0.0, 0.0, 1.0)).T, pos   # its rows: cam2world's columns
     return T

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
+from twinframe.core.geometry import orthogonal_unit
 from twinframe.core.lazy import lazy_import
 trimesh = lazy_import("trimesh")    # loaded on first use
 
@@ -119,8 +120,7 @@ def _water_into_mug(tool_s, target_s, feature2scene):
     spout = target_s.features["spout"].feature2object
     p0, d0 = spout[:3, 3], spout[:3, 2]
     o = feature2scene[:3, 3]
-    h = d0 - feature2scene[:3, 2] * (d0 @ feature2scene[:3, 2])
-    h /= np.linalg.norm(h)
+    h = orthogonal_unit(d0, feature2scene[:3, 2])
     p1 = o + 0.2 * tool_s.features["opening"].extent_m * h + 0.002 * feature2scene[:3, 2]
     c = p0 + d0 * 0.5 * np.linalg.norm(p1 - p0)
     return [("water", tube(_bezier(p0, c, p1), np.linspace(0.0028, 0.002, 16), 10))]
@@ -129,8 +129,7 @@ def _water_into_mug(tool_s, target_s, feature2scene):
 def _coffee_into_bowl(tool_s, target_s, feature2scene):
     """Coffee leaving the mug's lip (the lowest point of the rim) and falling into the bowl."""
     o, n = feature2scene[:3, 3], feature2scene[:3, 2]
-    down = np.array([0, 0, -1.0]) - n * (-n[2])
-    down /= np.linalg.norm(down)
+    down = orthogonal_unit((0.0, 0.0, -1.0), n)
     p0 = o + 0.5 * tool_s.features["opening"].extent_m * down + 0.002 * n
     floor = target_s.vertices[:, 2].min() + 0.02
     p1 = np.array([p0[0] + 0.012 * np.sign(n[0] + 1e-9), p0[1], floor])
