@@ -1,7 +1,7 @@
-"""Pointing (seed 001) with the offline colour backend: success rate over procedural colour-wheel
+"""Pointing (the pointing paper) with the offline colour backend: success rate over procedural colour-wheel
 pictures and the compute latency of one command.
 
-Each picture: a 12-colour artist's wheel, a continuous hue wheel or the seed's four flat colours,
+Each picture: a 12-colour artist's wheel, a continuous hue wheel or the pointing paper's four flat colours,
 turned at random, scaled and placed anywhere, seen slightly obliquely, under uneven light with a
 colour cast, on a tinted background, blurred, noised and JPEG-compressed. The request names one of
 the wheel's colours whose centre is at least --margin degrees from a quadrant boundary (a VLM shown

@@ -1,4 +1,4 @@
-# Seed 001's pointing task: which quadrant of the colour wheel holds the colour asked for, then the
+# The pointing paper's pointing task: which quadrant of the colour wheel holds the colour asked for, then the
 # arm points at that quadrant's centroid. A dry run until execute is true (or --execute); try it
 # against the simulated arm: `twinframe arm simulate --tcp 127.0.0.1:6104` in another terminal.
 flow: pointing

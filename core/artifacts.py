@@ -47,7 +47,7 @@ class JsonArtifact(BaseModel, Artifact):
 # ---------------------------------------------------------------- interpret
 
 class TaskSpec(JsonArtifact):
-    """What the request asks for, in the terms later stages need (seed 000, Figure 2 step 1)."""
+    """What the request asks for, in the terms later stages need (the feature paper, Figure 2 step 1)."""
 
     type_name: ClassVar[str] = "taskspec"
     request: str
@@ -59,7 +59,7 @@ class TaskSpec(JsonArtifact):
     feature_key: str                # machine name of the feature on the tool, e.g. "striking_face"
     feature_type: FeatureType
     image_prompt: str               # the text-to-image prompt for the four twins
-    detection_query: str            # relation-based query (seed 000, Figure 4)
+    detection_query: str            # relation-based query (the feature paper, Figure 4)
     match_score: float = 1.0        # how well the request matched (1 for a model's own answer)
     matched_phrase: str = ""
     backend: str = "knowledge"
@@ -291,7 +291,7 @@ class TwinFeature(Artifact):
 
 
 class FeatureFrame(JsonArtifact):
-    """A task coordinate frame on the feature, in the real cloud's coordinates (DESIGN.md conventions)."""
+    """A task coordinate frame on the feature, in the real cloud's coordinates (frame conventions: docs/design.md)."""
 
     type_name: ClassVar[str] = "frame"
     feature_type: FeatureType

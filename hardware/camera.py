@@ -1,5 +1,5 @@
 """Capture one picture of the workspace: an image file, an OpenCV camera, or the robot's image server
-(seed 001: connect to its port 6103 and read JPEG bytes until it closes)."""
+(the pointing paper: connect to its port 6103 and read JPEG bytes until it closes)."""
 from __future__ import annotations
 
 import re
@@ -46,7 +46,7 @@ def read_image_server(host: str, port: int, timeout_s: float = 5.0) -> bytes:
         sock = socket.create_connection((host, port), timeout=timeout_s)
     except OSError as e:
         raise HardwareError(f"capture: cannot connect to the image server {host}:{port}: {e}. Is the robot's "
-                            f"image server running (seed 001 serves one JPEG on port {IMAGE_SERVER_PORT})?") from None
+                            f"image server running (the pointing paper serves one JPEG on port {IMAGE_SERVER_PORT})?") from None
     chunks, total = [], 0
     with sock:
         while True:

@@ -31,7 +31,7 @@ class DispatchConfig(BaseModel):
     write_timeout_s: float = Field(2.0, gt=0)
     retries: int = Field(2, ge=0, le=10)           # reconnects per failure, and open attempts after the first
     retry_backoff_s: float = Field(0.2, ge=0)
-    seed_move_ms: int = Field(2000, ge=0)          # the seed server's fixed move time: wait it after each frame
+    seed_move_ms: int = Field(2000, ge=0)          # the robot server's fixed move time: wait it after each frame
     settle_ms: int = Field(150, ge=0)              # extra wait after each move
     verify: bool = True                            # read back after each move (yahboom-serial only)
     verify_tolerance_deg: float = Field(1.0, ge=0)  # Arm_Lib truncates: allow +-1 degree
@@ -64,7 +64,7 @@ class DispatchLog(JsonArtifact):
     executed: bool
     link: str
     protocol: str
-    commands: list[dict]             # the plan's commands (DESIGN.md dispatch.commands)
+    commands: list[dict]             # the plan's commands (`dispatch.commands` of the JSON contract, docs/design.md)
     frames: list[str]                # the frame of each command, sent or not
     sent: list[SentFrame] = []
     readbacks: list[ReadBack] = []
@@ -215,7 +215,7 @@ class _Run:
                 self._send(-1, "hold", _encode(present, 100, self.model, self.cfg))
                 self.safe_action = f"holding at its present servo_deg {present.tolist()}"
             else:
-                self.safe_action = ("no further frames sent; the seed server finishes the last move "
+                self.safe_action = ("no further frames sent; the robot server finishes the last move "
                                     f"{[] if self.last_sent is None else self.last_sent.tolist()} and holds")
         except Exception as e:       # the link is gone: nothing more can be sent
             self.errors.append(f"leaving the arm safe failed: {e}")

@@ -1,9 +1,9 @@
-"""The two wire protocols: the seed-001 robot server's `$20...#` text frames and Yahboom's `FF FC` serial frames.
+"""The two wire protocols: the pointing paper's robot server's `$20...#` text frames and Yahboom's `FF FC` serial frames.
 
 seed-tcp: `$20` + six zero-padded 3-digit servo angles + `#` (22 characters) to the robot server's TCP
-command port; it moves in a fixed 2000 ms and never replies (HARDWARE.md, seed-001 MainRobot.py).
+command port; it moves in a fixed 2000 ms and never replies (docs/hardware.md, the pointing paper's MainRobot.py).
 yahboom-serial: host frame `FF FC LEN FUNC DATA... SUM`, LEN = frame length - 2,
-SUM = (LEN + FUNC + sum(DATA)) & 0xFF, values big-endian; replies start `FF FB` (HARDWARE.md).
+SUM = (LEN + FUNC + sum(DATA)) & 0xFF, values big-endian; replies start `FF FB` (docs/hardware.md).
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from typing import Sequence
 from twinframe.core.errors import HardwareError
 
 SEED_FRAME_LEN = 22
-SEED_MOVE_MS = 2000                   # the seed robot server's fixed move time
+SEED_MOVE_MS = 2000                   # the robot server's fixed move time
 
 HOST_HEADER = b"\xff\xfc"
 REPLY_HEADER = b"\xff\xfb"
@@ -128,7 +128,7 @@ def decode_read_reply(fr: Frame, servo_id: int) -> int:
 class FrameParser:
     """Stream framer for `FF FC` / `FF FB` frames: feed bytes, get whole frames; bad bytes are reported.
 
-    Framing is by the length byte (inter-byte timeouts do not end reads on Linux, HARDWARE.md).
+    Framing is by the length byte (inter-byte timeouts do not end reads on Linux, docs/hardware.md).
     """
 
     def __init__(self, max_len: int = 64):

@@ -1,6 +1,6 @@
 """A simulated DOFBOT on loopback TCP and a pseudo-terminal, speaking both wire protocols byte for byte.
 
-It behaves like the seed-001 robot server (`$20...#`, first command of each 1024-byte read, fixed
+It behaves like the pointing paper's robot server (`$20...#`, first command of each 1024-byte read, fixed
 move time, no reply) and like Yahboom's serial board (`FF FC` frames, read-back replies `FF FB`),
 moves its servos linearly over the commanded time, refuses what those refuse, and records every
 command it received. An optional image server plays the robot's port 6103 (one JPEG, then close).
@@ -67,7 +67,7 @@ class SimulatedDofbot:
     """Start it, point a Link at `tcp_url` or `pty_path`, read `received` afterwards.
 
     tcp: "HOST:PORT" on loopback (port 0 picks a free one) or None; pty: also serve a pseudo-terminal.
-    seed_move_ms: the fixed move time of the seed server (2000 ms on the real robot).
+    seed_move_ms: the fixed move time of the robot server (2000 ms on the real robot).
     """
 
     model: Optional[ArmModel] = None
@@ -232,12 +232,12 @@ class SimulatedDofbot:
         return int(servo_to_pulse(self.model, self.servo_deg())[servo_id - 1])
 
     def handle_seed(self, transport: str, chunk: bytes) -> None:
-        """One recv() of the seed robot server: analyse the first `$...#` only."""
+        """One recv() of the robot server: analyse the first `$...#` only."""
         try:
             text = chunk.decode("utf-8")
         except UnicodeDecodeError:
             self._record(Received(self._now(), transport, "seed-tcp", chunk.hex(" ").upper(), "invalid", False,
-                                  note="not UTF-8 text (the seed server's decode would fail)"))
+                                  note="not UTF-8 text (the robot server's decode would fail)"))
             return
         cmd = P.seed_first_command(text)
         if cmd is None:

@@ -1,4 +1,4 @@
-"""detect: twin images + the TaskSpec's relation query -> a box (or a reason) per image (seed 000, Figure 2 step 3)."""
+"""detect: twin images + the TaskSpec's relation query -> a box (or a reason) per image (the feature paper, Figure 2 step 3)."""
 from __future__ import annotations
 
 

@@ -1,4 +1,4 @@
-"""frame: fit the task frame to the real points that registration labelled as the feature (DESIGN.md conventions).
+"""frame: fit the task frame to the real points that registration labelled as the feature (frame conventions: docs/design.md).
 
 The registration carries the twin's own feature frame onto the cloud (feature2cloud_prior); the fit
 starts from it and refits what the real points decide: plane -> a robust plane through the labelled

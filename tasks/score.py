@@ -1,4 +1,4 @@
-"""score: the four candidate masks -> a score in [0, 1] and a reason each, and the chosen one (seed 000, stage 2)."""
+"""score: the four candidate masks -> a score in [0, 1] and a reason each, and the chosen one (the feature paper, stage 2)."""
 from __future__ import annotations
 
 

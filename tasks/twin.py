@@ -1,4 +1,4 @@
-"""twin: TaskSpec -> four digital-twin images of the tool in its task context (seed 000, Figure 2 step 2)."""
+"""twin: TaskSpec -> four digital-twin images of the tool in its task context (the feature paper, Figure 2 step 2)."""
 from __future__ import annotations
 
 
@@ -36,7 +36,7 @@ class TwinConfig(BaseModel):
     @classmethod
     def _four_views(cls, v: int) -> int:
         if v != 4:
-            raise ValueError(f"the twin stage makes four views, as seed 000 does; got {v}")
+            raise ValueError(f"the twin stage makes four views, as the feature paper does; got {v}")
         return v
 
     @model_validator(mode="after")

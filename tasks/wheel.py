@@ -1,4 +1,4 @@
-"""The colour wheel of the pointing task (seed 001): closed quadrant labels, answer validation, and the
+"""The colour wheel of the pointing task (the pointing paper): closed quadrant labels, answer validation, and the
 centroid of a quadrant from the wheel's symmetry, in the arm's base frame."""
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ _HORIZONTAL = {"left": "left", "right": "right"}
 class WheelConfig(BaseModel):
     """Where the wheel is, in the arm's base frame, and how its quadrants are seen.
 
-    Defaults: the seed-001 set-up, a wheel standing upright in front of the arm, facing it, fitted to
-    the four pointing poses of the seed's code (vlm_robotics RuedaColorEs.py) through this arm model's
+    Defaults: the pointing paper's set-up, a wheel standing upright in front of the arm, facing it, fitted to
+    the four pointing poses of the pointing paper's code (vlm_robotics RuedaColorEs.py) through this arm model's
     forward kinematics (tool points at about x 0.20-0.22 m, y -0.04..0.05 m, z 0.24-0.32 m).
     """
 
@@ -34,7 +34,7 @@ class WheelConfig(BaseModel):
     up_base: tuple[float, float, float] = (0.0, 0.0, 1.0)        # what the camera image shows as "upper"
     orientation_deg: float = 0.0          # turn of the quadrant axes about the normal, counter-clockwise as seen
     standoff_m: float = Field(0.02, ge=0)  # the tool point stops this far in front of the wheel
-    # the seed's four representative colours, one per quadrant, on a 12-colour artist's wheel with
+    # the pointing paper's four representative colours, one per quadrant, on a 12-colour artist's wheel with
     # yellow centred upper left (documentation of the default wheel and the demo image)
     quadrant_colours: dict[str, tuple[str, ...]] = {
         "upper_left": ("yellow-green", "yellow", "yellow-orange"),

@@ -4,13 +4,13 @@
 # Conventions
 #   base frame: the vendor URDF's base_link (jimdinunzio/dofbot_ros2 dofbot_description/urdf/dofbot.urdf):
 #     origin on the table under the base-yaw axis, z up, x forward (the way the arm faces at servo 1 = 90).
-#   joint angles: the seed-001 paper's theta_i (Table 1), in radians in code, degrees here.
+#   joint angles: the pointing paper's theta_i (Table 1), in radians in code, degrees here.
 #     All zero = the arm standing straight up (Yahboom's "upright" pose, every servo at 90).
 #   tool point: the gripper's tool point, d5 past the wrist centre along the tool z axis
 #     (the pointing direction / approach axis).
 #   servo <-> joint: joint_deg = sign * (servo_deg - zero_servo_deg - offset_deg).
 #     With the URDF's own convention q = s * (servo - 90 - offset) (s = +1 for servos 1 and 5, -1 for 2, 3, 4)
-#     and theta1 = q1, theta2..4 = -q2..4, theta5 = q5 (HARDWARE.md), every joint here has sign +1.
+#     and theta1 = q1, theta2..4 = -q2..4, theta5 = q5 (docs/hardware.md), every joint here has sign +1.
 #     offset_deg is the calibration of one unit (0 = Yahboom's SimulateToArm convention servo = q + 90;
 #     one measured unit had 0/+2/+2/+2/-2 degrees, jimdinunzio/dofbot_ros2).
 
@@ -24,18 +24,18 @@ links:
   d5_m: &d5 0.14624     # wrist centre to tool point: URDF 0.078149 (pitch to roll frame) + 0.068091 (roll frame to tool point)
   source: >-
     vendor URDF (jimdinunzio/dofbot_ros2 dofbot_description/urdf/dofbot.urdf) as summarised in
-    HARDWARE.md; the seed-001 DH form with these lengths reproduces the URDF tool point, dropping
+    docs/hardware.md; the pointing paper's DH form with these lengths reproduces the URDF tool point, dropping
     sub-millimetre lateral offsets (error up to 4.9 mm). Viam's coarse model (viamrobotics/rdk
     components/arm/yahboom/dofbot.json) has d1 0.115, a2 = a3 = a4 = 0.08285.
 
-# Standard DH, the seed-001 paper's Table 1 (Symmetry 2025, 17, 1756, Section 3.1):
+# Standard DH, the pointing paper's Table 1 (Symmetry 2025, 17, 1756, Section 3.1):
 # DH theta = joint angle + theta_offset_deg; then d along z, a along x, alpha about x.
 dh:
-  - {joint: 1, theta_offset_deg: 0.0,  d_m: *d1, a_m: 0.0, alpha_deg: 90.0, source: "seed-001 Table 1 row 1 (theta1, d1, 0, 90 deg)"}
-  - {joint: 2, theta_offset_deg: 90.0, d_m: 0.0, a_m: *a2, alpha_deg: 0.0,  source: "seed-001 Table 1 row 2 (theta2 + 90 deg, 0, a2, 0)"}
-  - {joint: 3, theta_offset_deg: 0.0,  d_m: 0.0, a_m: *a3, alpha_deg: 0.0,  source: "seed-001 Table 1 row 3 (theta3, 0, a3, 0)"}
-  - {joint: 4, theta_offset_deg: 90.0, d_m: 0.0, a_m: 0.0, alpha_deg: 90.0, source: "seed-001 Table 1 row 4 (theta4 + 90 deg, 0, 0, 90 deg)"}
-  - {joint: 5, theta_offset_deg: 0.0,  d_m: *d5, a_m: 0.0, alpha_deg: 0.0,  source: "seed-001 Table 1 row 5 (theta5, d5, 0, 0)"}
+  - {joint: 1, theta_offset_deg: 0.0,  d_m: *d1, a_m: 0.0, alpha_deg: 90.0, source: "the pointing paper's Table 1 row 1 (theta1, d1, 0, 90 deg)"}
+  - {joint: 2, theta_offset_deg: 90.0, d_m: 0.0, a_m: *a2, alpha_deg: 0.0,  source: "the pointing paper's Table 1 row 2 (theta2 + 90 deg, 0, a2, 0)"}
+  - {joint: 3, theta_offset_deg: 0.0,  d_m: 0.0, a_m: *a3, alpha_deg: 0.0,  source: "the pointing paper's Table 1 row 3 (theta3, 0, a3, 0)"}
+  - {joint: 4, theta_offset_deg: 90.0, d_m: 0.0, a_m: 0.0, alpha_deg: 90.0, source: "the pointing paper's Table 1 row 4 (theta4 + 90 deg, 0, 0, 90 deg)"}
+  - {joint: 5, theta_offset_deg: 0.0,  d_m: *d5, a_m: 0.0, alpha_deg: 0.0,  source: "the pointing paper's Table 1 row 5 (theta5, d5, 0, 0)"}
 
 joints:
   - name: base_yaw
@@ -86,8 +86,8 @@ servos:
 
 gripper:
   servo: 6
-  pointing_deg: 180.0        # closed, as the seed-001 client points (RuedaColorEs.py sends 180)
-  source: "seed-001 code (Human-Computer-Interaction-Lab-IHCLab/vlm_robotics RuedaColorEs.py)"
+  pointing_deg: 180.0        # closed, as the pointing paper's client points (RuedaColorEs.py sends 180)
+  source: "the pointing paper's code (Human-Computer-Interaction-Lab-IHCLab/vlm_robotics RuedaColorEs.py)"
 
 # Named poses, six servo angles [s1..s6] in degrees.
 poses:
@@ -96,11 +96,11 @@ poses:
     source: "Yahboom's upright pose seen in public code (every joint angle 0 here)"
   seed_ready:
     servo_deg: [80, 130, 25, 10, 90, 130]
-    source: "seed-001 MainRobot.py, first pose at start-up"
+    source: "the pointing paper's MainRobot.py, first pose at start-up"
   seed_rest:
     servo_deg: [95, 170, 5, 4, 90, 160]
-    source: "seed-001 MainRobot.py, second pose at start-up (camera view)"
+    source: "the pointing paper's MainRobot.py, second pose at start-up (camera view)"
   home:
     servo_deg: [95, 150, 25, 6, 90, 160]
-    source: "seed-001 RuedaColorEs.py, the pose sent after every pointing move"
+    source: "the pointing paper's RuedaColorEs.py, the pose sent after every pointing move"
 home_pose: home

@@ -1,6 +1,6 @@
 # Tasks done with a hammer. Each task: the tool and the other object of the relation, the action,
 # the geometric feature that matters, example phrasings (more phrasings = better matching), and the
-# two prompts of seed 000: the text-to-image prompt and the relation-based detection query.
+# two prompts of the feature paper: the text-to-image prompt and the relation-based detection query.
 tasks:
   - id: hammer_nail
     tool: hammer

@@ -9,7 +9,7 @@ from typing import Optional
 
 from twinframe.core.errors import ConfigError, TwinframeError
 
-EPILOG = "Exit codes: 0 done, 1 a pipeline error, 2 bad usage or config. Docs: README.md."
+EPILOG = "Exit codes: 0 done, 1 a pipeline error, 2 bad usage or config. Docs: README.md and docs/."
 
 
 def main(argv: Optional[list[str]] = None) -> int:

@@ -1,4 +1,4 @@
-"""The pointing flow (seed 001): capture -> quadrant (closed label set) -> centroid by symmetry -> IK -> dispatch."""
+"""The pointing flow (the pointing paper): capture -> quadrant (closed label set) -> centroid by symmetry -> IK -> dispatch."""
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,4 @@
-"""DOFBOT forward and analytic inverse kinematics (seed-001 Sections 3.1-3.2), vectorised over batches.
+"""DOFBOT forward and analytic inverse kinematics (the pointing paper, Sections 3.1-3.2), vectorised over batches.
 
 Joint angles q (..., 5) are the paper's theta_i in radians (DH theta_i = q_i + theta_offset_i). The
 tool point sits d5 past the wrist centre along the tool z axis, which is the approach / pointing

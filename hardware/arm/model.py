@@ -18,7 +18,7 @@ _FROZEN = ConfigDict(frozen=True, extra="forbid")
 
 
 class Links(BaseModel):
-    """Link lengths of the seed-001 geometry (metres)."""
+    """Link lengths of the pointing paper's geometry (metres)."""
 
     model_config = _FROZEN
     d1_m: float = Field(gt=0)
@@ -85,7 +85,7 @@ class Pose(BaseModel):
 
 
 class ArmModel(BaseModel):
-    """A 5-joint arm of the seed-001 structure (yaw, three parallel pitches, roll) and its six servos."""
+    """A 5-joint arm of the structure of the pointing paper (yaw, three parallel pitches, roll) and its six servos."""
 
     model_config = _FROZEN
     name: str
@@ -112,7 +112,7 @@ class ArmModel(BaseModel):
                 problems.append(f"dh.{i}.joint: must be {i + 1}, got {row.joint}")
             for key, got, exp in (("d_m", row.d_m, d), ("a_m", row.a_m, a), ("alpha_deg", row.alpha_deg, alpha)):
                 if not math.isclose(got, exp, abs_tol=1e-12):
-                    problems.append(f"dh.{i}.{key}: the analytic IK needs {exp} (seed-001 Table 1 form with links), got {got}")
+                    problems.append(f"dh.{i}.{key}: the analytic IK needs {exp} (the pointing paper's Table 1 form with links), got {got}")
         for i, j in enumerate(self.joints):
             if j.servo != i + 1:
                 problems.append(f"joints.{i}.servo: joint {i + 1} must drive servo {i + 1}, got {j.servo}")

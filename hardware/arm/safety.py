@@ -65,7 +65,7 @@ class PlanLimits(BaseModel):
 
 
 class JointPlan(JsonArtifact):
-    """A checked motion plan in servo commands (DESIGN.md `dispatch.commands`)."""
+    """A checked motion plan in servo commands (`dispatch.commands` of the JSON contract, docs/design.md)."""
 
     type_name: ClassVar[str] = "jointplan"
     arm: str

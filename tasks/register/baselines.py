@@ -1,5 +1,5 @@
 """The methods the default is measured against: plain point-to-plane ICP, Open3D FPFH + RANSAC + ICP, and
-the paper's coarse-to-fine method as its text describes it (seed 000, "Feature Transfer to Object's Point Cloud")."""
+the paper's coarse-to-fine method as its text describes it (the feature paper, "Feature Transfer to Object's Point Cloud")."""
 from __future__ import annotations
 
 from typing import Any

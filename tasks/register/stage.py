@@ -1,6 +1,6 @@
 """register: align the twin (its feature labelled) to the real cloud and carry the feature labels across.
 
-Steps (seed 000, Figure 3, improved): data preparation (outlier filtering, the twin's hull point
+Steps (the feature paper, Figure 3, improved): data preparation (outlier filtering, the twin's hull point
 cloud, normals), coarse alignment from pose hypotheses that survive any pose (every viewing
 direction of the twin, at several rolls, scaled to the cloud's silhouette), fine alignment by a
 two-sided similarity ICP that also matches the twin surface the sensor would see, a local

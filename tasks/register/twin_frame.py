@@ -1,4 +1,4 @@
-"""The twin's own feature frame, from its labels completed by its geometry (DESIGN.md conventions).
+"""The twin's own feature frame, from its labels completed by its geometry (frame conventions: docs/design.md).
 
 A labelled patch lifted from one twin image is often one-sided or partial (half a mug's bottom, one
 bevel of a knife's edge, one side of a drill's chuck), so the patch only says which feature it is:

@@ -2,7 +2,7 @@
 
 Each category has canonical parameters; `sample_params` varies their proportions and overall scale so a
 scene can show a different hammer (longer head, shorter handle) for every seed. Every part is a closed
-mesh of its own (parts share no vertices). Feature frames follow DESIGN.md's conventions.
+mesh of its own (parts share no vertices). Feature frames follow the frame conventions of docs/design.md.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Builders of the tool categories (hammer, mug, ...) with named parts and labelled task features.
 
 Each builder takes the category's parameters (lengths in metres, already scaled) and fills a `Parts`.
-Frames follow DESIGN.md: plane z = outward normal, edge x along the edge and z spine -> edge,
+Frames follow docs/design.md: plane z = outward normal, edge x along the edge and z spine -> edge,
 vertex z = outward axis of the feature.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Procedural colour-wheel photographs with known answers, for tests, benchmarks and the demo.
 
-A wheel (a 12-colour artist's wheel, a continuous hue wheel, or four flat quadrants like the seed's
+A wheel (a 12-colour artist's wheel, a continuous hue wheel, or four flat quadrants like the pointing paper's
 four representative colours) on a paper or table background, turned, scaled, seen slightly
 obliquely, lit unevenly with a colour cast, blurred, noised and JPEG-compressed.
 """
@@ -22,7 +22,7 @@ RYB12 = (("yellow", (248, 224, 38)), ("yellow-orange", (250, 180, 36)), ("orange
          ("red-orange", (234, 86, 36)), ("red", (216, 38, 44)), ("red-violet", (176, 34, 112)),
          ("violet", (122, 46, 146)), ("blue-violet", (78, 58, 160)), ("blue", (34, 88, 172)),
          ("blue-green", (0, 148, 142)), ("green", (46, 158, 72)), ("yellow-green", (152, 198, 56)))
-# The seed's four representative colours, one flat quadrant each, clockwise from upper left.
+# The pointing paper's four representative colours, one flat quadrant each, clockwise from upper left.
 QUAD4 = (("yellow", (246, 222, 40)), ("orange", (242, 132, 30)), ("purple", (120, 48, 146)),
          ("blue-green", (0, 146, 140)))
 # Where each name sits on a continuous HSV hue wheel (hue degrees).

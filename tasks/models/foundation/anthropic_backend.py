@@ -3,7 +3,7 @@
 Wire format: POST {base_url}/v1/messages with headers x-api-key, anthropic-version and content-type; body
 {"model", "max_tokens", "system", "messages": [{"role", "content": [{"type": "text", "text"} |
 {"type": "image", "source": {"type": "base64", "media_type": "image/png", "data"}}]}]}; the reply's
-"content" is a list of blocks whose "text" blocks hold the answer. Seed 000 used Claude for task
+"content" is a list of blocks whose "text" blocks hold the answer. The feature paper used Claude for task
 interpretation and as the second, scoring agent.
 """
 from __future__ import annotations
@@ -64,14 +64,14 @@ class ClaudeInterpreter(_Claude, ChatInterpreter):
 
 
 class ClaudeScorer(_Claude, ChatScorer):
-    """`anthropic` in the score slot: the second agent of seed 000."""
+    """`anthropic` in the score slot: the second agent of the feature paper."""
 
     class Settings(AnthropicSettings):
         max_tokens: int = Field(1500, ge=16, le=32768)
 
 
 class ClaudeQuadrant(_Claude, ChatQuadrant):
-    """`anthropic` in the quadrant slot (seed 001's closed label set)."""
+    """`anthropic` in the quadrant slot (the pointing paper's closed label set)."""
 
     class Settings(AnthropicSettings):
         max_tokens: int = Field(64, ge=16, le=32768)

@@ -120,7 +120,7 @@ class ChatScorer(ChatBackend):
 
 
 class ChatQuadrant(ChatBackend):
-    """quadrant (seed 001): image + request -> one label of the closed set, or not_recognized.
+    """quadrant (the pointing paper): image + request -> one label of the closed set, or not_recognized.
 
     A reply naming no label (or several) is re-asked with the allowed labels fed back; if it still names
     none, the answer is not_recognized as in the paper ("outside the expected domain"), unless the settings
@@ -138,7 +138,7 @@ class ChatQuadrant(ChatBackend):
 
 
 def overlay(rgb: np.ndarray, mask: np.ndarray, alpha: float = 0.5) -> np.ndarray:
-    """(H, W, 3) uint8 with the mask tinted blue and its bounding box drawn in red (seed 000, Figure 2)."""
+    """(H, W, 3) uint8 with the mask tinted blue and its bounding box drawn in red (the feature paper, Figure 2)."""
     out = np.asarray(rgb, np.float32).copy()
     m = np.asarray(mask, bool)
     out[m] = (1 - alpha) * out[m] + alpha * np.array([0, 90, 255], np.float32)

@@ -1,5 +1,5 @@
 """OpenAI backends: chat completions with images for interpret, detect, score and quadrant (GPT-4o, as seed
-001 used), and the images API for the four digital twins (DALL-E 3, as seed 000 used).
+001 used), and the images API for the four digital twins (DALL-E 3, as the feature paper used).
 
 Chat wire format: POST {base_url}/chat/completions with `Authorization: Bearer <key>`; body {"model",
 "messages": [{"role": "system"|"user"|"assistant", "content": str | [{"type": "text", "text"} |
@@ -100,7 +100,7 @@ class OpenAIScorer(OpenAIChatTransport, ChatScorer):
 
 
 class OpenAIQuadrant(OpenAIChatTransport, ChatQuadrant):
-    """`openai` in the quadrant slot: GPT-4o with seed 001's closed label set."""
+    """`openai` in the quadrant slot: GPT-4o with the pointing paper's closed label set."""
 
     wants_json = False
 

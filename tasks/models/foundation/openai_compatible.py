@@ -1,5 +1,5 @@
 """Self-hosted models behind an OpenAI-style chat API (vLLM, SGLang, LMDeploy, llama.cpp server, ...):
-CogVLM or Qwen-VL for detect (seed 000 used CogVLM), and any chat model for interpret, score and quadrant.
+CogVLM or Qwen-VL for detect (the feature paper used CogVLM), and any chat model for interpret, score and quadrant.
 
 The detector understands the box formats such models emit (see twinframe.tasks.models.foundation.replies.parse_box): CogVLM's
 `[[x0,y0,x1,y1]]` and Qwen-VL's grounding tags in 0-1000 coordinates, Qwen2.5-VL's JSON bbox_2d in pixels, or

@@ -1,10 +1,10 @@
-"""The prompts the foundation-model backends send, following the seed papers.
+"""The prompts the foundation-model backends send, following the two papers (docs/design.md cites them).
 
-Interpret (seed 000, Demonstration): the LLM names the objects, the action and the feature type, and writes
+Interpret (the feature paper, Demonstration): the LLM names the objects, the action and the feature type, and writes
 the text-to-image prompt and the relation-based detection query ("Where is 'the hammer surface which touches
 the nail' in the image?", Figure 4: queries about a part in its relation to the other object succeed where
 queries about the part alone fail). Score: a second agent sees all four segmented candidates and scores
-each with a reason. Quadrant (seed 001, Section 4.3.1): a minimal prompt that frames the workspace as a colour
+each with a reason. Quadrant (the pointing paper, Section 4.3.1): a minimal prompt that frames the workspace as a colour
 wheel in four quadrants and constrains the answer to a closed label set.
 """
 from __future__ import annotations
@@ -69,7 +69,7 @@ def interpret_messages(request: str, vocabulary: Optional[dict[str, list[str]]] 
 
 
 def detect_text(spec: TaskSpec, answer_format: str) -> str:
-    """The detection query of the TaskSpec (relation-based, seed 000 Figure 4) plus how to give the box."""
+    """The detection query of the TaskSpec (relation-based, the feature paper, Figure 4) plus how to give the box."""
     return f"{spec.detection_query.strip()} {answer_format}".strip()
 
 

@@ -25,7 +25,7 @@ _STRICT = ConfigDict(frozen=True, extra="ignore", str_strip_whitespace=True)
 
 
 class InterpretReply(BaseModel):
-    """The interpret answer (seed 000, Figure 2 step 1): objects, action, feature and its type, two prompts."""
+    """The interpret answer (the feature paper, Figure 2 step 1): objects, action, feature and its type, two prompts."""
 
     model_config = _STRICT
     tool: str = Field(min_length=1, max_length=60)

@@ -1,4 +1,4 @@
-"""Segment backend `sam2`: SAM 2 (the sam2 package, a local checkpoint) prompted by each view's box, as seed 000
+"""Segment backend `sam2`: SAM 2 (the sam2 package, a local checkpoint) prompted by each view's box, as the feature paper
 used SAMv2 after the VLM's boxes.
 
 Needs `pip install 'twinframe[sam2]'` (sam2 and torch) and a checkpoint file downloaded by the user, e.g.

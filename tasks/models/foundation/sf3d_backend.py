@@ -1,4 +1,4 @@
-"""Reconstruct backend `sf3d`: Stable Fast 3D rebuilds the tool's mesh from the chosen twin image (as seed 000
+"""Reconstruct backend `sf3d`: Stable Fast 3D rebuilds the tool's mesh from the chosen twin image (as the feature paper
 did), and the feature mask is carried onto the mesh by projecting its vertices back into that image.
 
 Two ways to run SF3D: the `sf3d` package with a local checkpoint folder (config.yaml and model.safetensors of

@@ -38,7 +38,7 @@ SYNONYMS: dict[str, str] = {
     "scarlet": "red", "crimson": "red", "vermilion": "red-orange", "orange-red": "red-orange",
     "fuchsia": "magenta", "violet-red": "red-violet", "purple-red": "red-violet", "maroon": "red-violet",
     "violet-blue": "blue-violet", "navy": "blue",
-    # Spanish, as the seed's students spoke
+    # Spanish, as the pointing paper's students spoke
     "rojo": "red", "naranja": "orange", "anaranjado": "orange", "amarillo": "yellow", "verde": "green",
     "azul": "blue", "morado": "violet", "violeta": "violet", "rosa": "pink", "turquesa": "blue-green",
 }
