@@ -20,13 +20,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from twinframe.core.artifacts import TaskSpec  # noqa: E402
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.detect import DetectConfig, detect  # noqa: E402
-from twinframe.tasks.simulate.ground_truth import lifted_point_precision, mask_iou  # noqa: E402
 from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct  # noqa: E402
 from twinframe.tasks.score import ScoreConfig, score  # noqa: E402
 from twinframe.tasks.segment import SegmentConfig, segment  # noqa: E402
+from twinframe.tasks.simulate.ground_truth import lifted_point_precision, mask_iou  # noqa: E402
 from twinframe.tasks.twin import TwinConfig, make_twins  # noqa: E402
-from twinframe.flows.pipelines.slots import default_backend
 
 TASKS = [
     ("hammer_nail", "hammer", "nail", "striking_face", "plane", "the hammer surface which touches the nail"),

@@ -55,7 +55,6 @@ def main() -> None:
     args = ap.parse_args()
 
     from twinframe.flows import api
-
     from twinframe.flows.engine import prefect_env
     from twinframe.flows.engine.runner import Run
 

@@ -19,8 +19,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from twinframe.hardware.arm.model import load_arm_model  # noqa: E402
 from twinframe.hardware.arm.kinematics import fk, ik  # noqa: E402
+from twinframe.hardware.arm.model import load_arm_model  # noqa: E402
 
 
 def main() -> None:

@@ -30,8 +30,8 @@ from twinframe.hardware.camera import decode_image  # noqa: E402
 from twinframe.hardware.dispatch import DispatchConfig, dispatch  # noqa: E402
 from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant  # noqa: E402
 from twinframe.tasks.motion import MotionConfig, plan_to_point  # noqa: E402
-from twinframe.tasks.wheel import QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_centroid  # noqa: E402
 from twinframe.tasks.simulate.wheel_images import jpeg_bytes, random_params, render_wheel  # noqa: E402
+from twinframe.tasks.wheel import QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_centroid  # noqa: E402
 
 
 def main() -> None:

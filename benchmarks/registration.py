@@ -25,6 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from twinframe.tasks.simulate.ground_truth import frame_matrix  # noqa: E402  (after the repo is on sys.path)
+
 REAL_DIR = ROOT / ".." / "shared" / "data" / "real"
 METHODS = ("icp", "fpfh", "paper", "default")
 FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "screwdriver": ["tip"],
@@ -96,10 +97,17 @@ def main(argv: list[str] | None = None) -> int:
 
 def make_case(kind: str, name: str, key: str, index: int, views: str, resolution=(640, 480)):
     """(twin, cloud, feature2cloud ground truth (4, 4), tolerance m, feature type, feature seen)."""
-    from twinframe.tasks.shapes import catalog as shapes
-    from twinframe.tasks.simulate.capture import (CaptureConfig, feature_samples, look_at_object2camera, simulate_capture,
-                               twin_feature_from_shape, visible_fraction)
     import open3d as o3d
+
+    from twinframe.tasks.shapes import catalog as shapes
+    from twinframe.tasks.simulate.capture import (
+        CaptureConfig,
+        feature_samples,
+        look_at_object2camera,
+        simulate_capture,
+        twin_feature_from_shape,
+        visible_fraction,
+    )
 
     category = REAL_MESHES[name][0] if kind == "real" else name
     if (category, key) not in _TWINS:

@@ -8,11 +8,11 @@ from typing import Callable, Optional
 
 from pydantic import BaseModel
 
-from twinframe.flows.pipelines import config as config_mod
-from twinframe.flows.pipelines.catalog import FLOWS
 from twinframe.core.errors import ConfigError, TwinframeError
 from twinframe.flows.engine.runner import FlowDef, Run, StageReport
 from twinframe.flows.engine.store import ArtifactStore
+from twinframe.flows.pipelines import config as config_mod
+from twinframe.flows.pipelines.catalog import FLOWS
 
 _MODELS: dict[str, type[BaseModel]] = {}
 

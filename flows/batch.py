@@ -11,8 +11,8 @@ from typing import Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from twinframe.flows.pipelines.config import read_yaml
 from twinframe.core.errors import ConfigError, TwinframeError
+from twinframe.flows.pipelines.config import read_yaml
 
 
 class BatchRun(BaseModel):

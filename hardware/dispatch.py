@@ -9,14 +9,20 @@ from typing import ClassVar, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from twinframe.core.artifacts import JsonArtifact, register_type
 from twinframe.core.errors import HardwareError
 from twinframe.hardware import protocols as P
 from twinframe.hardware.arm.model import ArmModel
-from twinframe.hardware.link import Link, LinkError
+from twinframe.hardware.arm.safety import (
+    JointPlan,
+    MotionConfig,
+    check_commands,
+    check_plan,
+    config_from_limits,
+    interpolate_servo,
+)
 from twinframe.hardware.arm.servo import pulse_to_servo, servo_to_pulse
-from twinframe.core.artifacts import JsonArtifact, register_type
-from twinframe.hardware.arm.safety import (JointPlan, MotionConfig, check_commands, check_plan, config_from_limits,
-                                           interpolate_servo)
+from twinframe.hardware.link import Link, LinkError
 
 
 class DispatchConfig(BaseModel):

@@ -4,11 +4,12 @@ from __future__ import annotations
 import pathlib
 
 import numpy as np
-from twinframe.core.lazy import lazy_import
-o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
-from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import PointCloud
+from twinframe.core.errors import ConfigError
+from twinframe.core.lazy import lazy_import
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".txt", ".npy")
 

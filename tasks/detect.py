@@ -1,7 +1,6 @@
 """detect: twin images + the TaskSpec's relation query -> a box (or a reason) per image (the feature paper, Figure 2 step 3)."""
 from __future__ import annotations
 
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.artifacts import Detections, TaskSpec, TwinSet, ViewBox

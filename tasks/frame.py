@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import FeatureFrame, TwinFeature
+from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 
 FEATURE_TYPES = ("plane", "edge", "vertex")

@@ -10,8 +10,15 @@ from twinframe.core.artifacts import FeatureFrame
 from twinframe.core.errors import SafetyError
 from twinframe.hardware.arm.kinematics import BRANCH_NAMES, fk, ik_tilted
 from twinframe.hardware.arm.model import ArmModel
-from twinframe.hardware.arm.safety import (JointCommand, JointPlan, MotionConfig, check_commands, interpolate_servo,
-                                           limits_of, fmt_vector)
+from twinframe.hardware.arm.safety import (
+    JointCommand,
+    JointPlan,
+    MotionConfig,
+    check_commands,
+    fmt_vector,
+    interpolate_servo,
+    limits_of,
+)
 from twinframe.hardware.arm.servo import joint_to_servo, quantize_servo, servo_to_joint
 
 __all__ = ["MotionConfig", "JointPlan", "JointCommand", "plan_from_frame", "plan_to_point"]

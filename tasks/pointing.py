@@ -12,7 +12,14 @@ import numpy as np
 from twinframe.core.artifacts import JsonArtifact, register_type
 from twinframe.core.errors import PipelineError
 from twinframe.tasks.models.base import QuadrantBackend
-from twinframe.tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_axes, quadrant_centroid
+from twinframe.tasks.wheel import (
+    NOT_RECOGNIZED,
+    QUADRANT_LABELS,
+    WheelConfig,
+    normalize_quadrant,
+    quadrant_axes,
+    quadrant_centroid,
+)
 
 
 @register_type

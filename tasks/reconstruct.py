@@ -1,11 +1,10 @@
 """reconstruct: the chosen twin image's mask -> the twin tool mesh with its feature labelled, in the twin's frame."""
 from __future__ import annotations
 
-
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import PipelineError
 from twinframe.core.artifacts import Masks, Scores, TwinFeature, TwinSet
+from twinframe.core.errors import PipelineError
 from twinframe.tasks.models.base import ReconstructBackend
 
 

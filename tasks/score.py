@@ -1,11 +1,10 @@
 """score: the four candidate masks -> a score in [0, 1] and a reason each, and the chosen one (the feature paper, stage 2)."""
 from __future__ import annotations
 
-
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import PipelineError
 from twinframe.core.artifacts import Masks, Scores, TaskSpec, TwinSet
+from twinframe.core.errors import PipelineError
 from twinframe.tasks.models.base import ScoreBackend
 
 

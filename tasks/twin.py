@@ -1,7 +1,6 @@
 """twin: TaskSpec -> four digital-twin images of the tool in its task context (the feature paper, Figure 2 step 2)."""
 from __future__ import annotations
 
-
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from twinframe.core.artifacts import TaskSpec, TwinSet

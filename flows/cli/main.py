@@ -122,8 +122,7 @@ def cmd_batch(args) -> int:
 # ---------------------------------------------------------------------- artifacts
 
 def cmd_artifacts(args) -> int:
-    from twinframe.flows import api
-    from twinframe.flows import inspect
+    from twinframe.flows import api, inspect
 
     store = api.open_store(None, args.store)
     if args.action == "ls":

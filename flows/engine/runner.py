@@ -18,7 +18,6 @@ from twinframe.core.errors import ConfigError, PipelineError, TwinframeError
 from twinframe.flows.engine.stage import KeyParts, Stage, StageFailed, explain_change, flat_settings
 from twinframe.flows.engine.store import ArtifactStore
 
-
 # How patiently a backend waits or retries never changes its answer: a new timeout must not re-ask a paid model.
 NOT_IN_CACHE_KEY = frozenset({"timeout_s", "max_retries", "backoff_s", "max_backoff_s"})
 

@@ -20,9 +20,9 @@ from typing import Iterator
 
 import diskcache
 
-from twinframe.core.errors import StoreError
 from twinframe.core import codec
 from twinframe.core.artifacts import ARTIFACT_TYPES, Artifact
+from twinframe.core.errors import StoreError
 
 TREE_KIND = "twinframe.tree/1"
 ALLOWED_SUFFIXES = (".json", ".png", ".npz", ".ply")

@@ -44,7 +44,7 @@ class RealObject(BaseModel):
     def _is_rigid(cls, v):
         if v is None:
             return v
-        from twinframe.core.geometry import require_rigid     # numpy: loaded only when a pose is given
+        from twinframe.core.geometry import require_rigid  # numpy: loaded only when a pose is given
         return require_rigid(v)
 
 

@@ -6,24 +6,34 @@ from __future__ import annotations
 
 from typing import Any, Callable, Optional
 
-from twinframe.flows.pipelines import slots as backends
-from twinframe.flows.pipelines.config import RealObject, arm_config_model
+from twinframe.core.artifacts import (
+    Detections,
+    FeatureFrame,
+    Masks,
+    ModelLog,
+    Picture,
+    Pictures,
+    Scores,
+    TaskSpec,
+    TwinFeature,
+    TwinSet,
+)
 from twinframe.flows.engine.runner import FlowDef
-from twinframe.flows.pipelines.common import dispatch_stage, dispatch_summary
-from twinframe.flows.pipelines.modellog import with_log
 from twinframe.flows.engine.stage import Stage
 from twinframe.flows.engine.store import ArtifactStore
+from twinframe.flows.pipelines import slots as backends
+from twinframe.flows.pipelines.common import dispatch_stage, dispatch_summary
+from twinframe.flows.pipelines.config import RealObject, arm_config_model
+from twinframe.flows.pipelines.modellog import with_log
 from twinframe.tasks import detect as detect_mod
 from twinframe.tasks import frame as frame_mod
 from twinframe.tasks import interpret as interpret_mod
 from twinframe.tasks import motion as motion_mod
 from twinframe.tasks import reconstruct as reconstruct_mod
-from twinframe.tasks.register import stage as register_mod
 from twinframe.tasks import score as score_mod
 from twinframe.tasks import segment as segment_mod
 from twinframe.tasks import twin as twin_mod
-from twinframe.core.artifacts import (Detections, FeatureFrame, Masks, ModelLog, Picture, Pictures, Scores,
-                             TaskSpec, TwinFeature, TwinSet)
+from twinframe.tasks.register import stage as register_mod
 
 
 def _run_interpret(inputs, cfg, backend, run_cfg):

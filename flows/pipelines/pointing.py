@@ -6,14 +6,14 @@ from typing import Any, Callable, Optional
 
 from pydantic import BaseModel, ConfigDict, model_validator
 
-from twinframe.flows.pipelines import slots as backends
-from twinframe.flows.pipelines.config import arm_config_model
+from twinframe.core.artifacts import ModelLog, Picture
 from twinframe.flows.engine.runner import FlowDef
-from twinframe.flows.pipelines.common import dispatch_plan, dispatch_stage, dispatch_summary
-from twinframe.flows.pipelines.modellog import with_log
 from twinframe.flows.engine.stage import Stage
 from twinframe.flows.engine.store import ArtifactStore
-from twinframe.core.artifacts import ModelLog, Picture
+from twinframe.flows.pipelines import slots as backends
+from twinframe.flows.pipelines.common import dispatch_plan, dispatch_stage, dispatch_summary
+from twinframe.flows.pipelines.config import arm_config_model
+from twinframe.flows.pipelines.modellog import with_log
 from twinframe.tasks import pointing
 from twinframe.tasks.pointing import PointTarget, QuadrantAnswer
 from twinframe.tasks.wheel import WheelConfig

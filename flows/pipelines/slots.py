@@ -8,15 +8,15 @@ from __future__ import annotations
 from twinframe.tasks.models.foundation import anthropic_backend as _claude
 from twinframe.tasks.models.foundation import openai_backend as _openai
 from twinframe.tasks.models.foundation import openai_compatible as _compat
-from twinframe.tasks.models.offline.knowledge import KnowledgeInterpreter
 from twinframe.tasks.models.foundation.sam2_backend import Sam2Segmenter
 from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor
-from twinframe.tasks.models.offline.procedural import ProceduralTwin
+from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant
 from twinframe.tasks.models.offline.contact_geometry import ContactGeometryDetector
 from twinframe.tasks.models.offline.depth_lift import DepthLift
 from twinframe.tasks.models.offline.geometric_quality import GeometricQualityScorer
 from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
-from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant
+from twinframe.tasks.models.offline.knowledge import KnowledgeInterpreter
+from twinframe.tasks.models.offline.procedural import ProceduralTwin
 
 FEATURE_SLOTS: dict[str, dict[str, type]] = {
     "interpret": {"knowledge": KnowledgeInterpreter},

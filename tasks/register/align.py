@@ -113,10 +113,13 @@ def with_flips(poses: Poses, twin_points: np.ndarray) -> Poses:
     axes = np.linalg.eigh(np.cov((twin_points - c).T))[1].T
     s, R, t = [], [], []
     for i in range(len(poses.s)):
-        s.append(poses.s[i]); R.append(poses.R[i]); t.append(poses.t[i])
+        s.append(poses.s[i])
+        R.append(poses.R[i])
+        t.append(poses.t[i])
         for a in axes:
             F = 2.0 * np.outer(a, a) - np.eye(3)                 # half-turn about a
-            s.append(poses.s[i]); R.append(poses.R[i] @ F)
+            s.append(poses.s[i])
+            R.append(poses.R[i] @ F)
             t.append(poses.t[i] + poses.s[i] * poses.R[i] @ (c - F @ c))
     return Poses(np.array(s), np.array(R), np.array(t))
 

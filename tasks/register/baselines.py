@@ -5,13 +5,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from twinframe.core.lazy import lazy_import
-o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 from sklearn.cluster import KMeans
 
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.register.align import Poses
 from twinframe.tasks.register.prep import PreparedCloud
 from twinframe.tasks.register.twin import TwinSample
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
 def align_icp(tw: TwinSample, twin, prepared: PreparedCloud, feature2twin, extent_twin, cfg,

@@ -6,8 +6,16 @@ from typing import Any
 import numpy as np
 
 from twinframe.tasks.register.affine import affine_icp, affine_score
-from twinframe.tasks.register.align import (Poses, Side, camera_visible, distinct_best, soft_agreement, two_sided_icp,
-                                  view_hypotheses, with_flips)
+from twinframe.tasks.register.align import (
+    Poses,
+    Side,
+    camera_visible,
+    distinct_best,
+    soft_agreement,
+    two_sided_icp,
+    view_hypotheses,
+    with_flips,
+)
 from twinframe.tasks.register.prep import PreparedCloud, downsample
 from twinframe.tasks.register.twin import TwinSample
 

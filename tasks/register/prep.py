@@ -4,13 +4,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from twinframe.core.lazy import lazy_import
-o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from twinframe.core.errors import PipelineError
+from twinframe.core.lazy import lazy_import
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
 @dataclass(frozen=True)

@@ -15,12 +15,12 @@ from typing import Any, ClassVar, Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import PipelineError
 from twinframe.core import codec
 from twinframe.core.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, register_type
+from twinframe.core.errors import PipelineError
 from twinframe.core.geometry import frame_from_axes
 from twinframe.tasks.register.affine import similar
-from twinframe.tasks.register.align import Poses, Side, agreement, camera_weights, query
+from twinframe.tasks.register.align import Side, agreement, camera_weights, query
 from twinframe.tasks.register.default import align_default, local_radius
 from twinframe.tasks.register.prep import PreparedCloud, check_cloud, prepare_cloud
 from twinframe.tasks.register.twin import TwinSample, sample_twin, with_feature_region

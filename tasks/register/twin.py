@@ -4,12 +4,13 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from twinframe.core.lazy import lazy_import
-o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 from scipy.spatial import cKDTree
 
-from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import TwinFeature
+from twinframe.core.errors import ConfigError
+from twinframe.core.lazy import lazy_import
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
 @dataclass(frozen=True)

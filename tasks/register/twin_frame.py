@@ -14,11 +14,11 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import TwinFeature
+from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
-from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 from twinframe.core.lazy import lazy_import
+from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 
 o3d = lazy_import("open3d")
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from twinframe.core.lazy import lazy_import
-trimesh = lazy_import("trimesh")    # loaded on first use
 
 from twinframe.core.errors import ConfigError
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.shapes.prims import Parts
 from twinframe.tasks.shapes.targets import TARGET_BUILDERS, TARGET_PARAMS
 from twinframe.tasks.shapes.tools import TOOL_BUILDERS, TOOL_PARAMS
+
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 TOOL_CATEGORIES = ("hammer", "mug", "screwdriver", "knife", "spatula", "salt_shaker", "power_drill")
 TARGET_CATEGORIES = ("nail", "table", "bottle", "bowl", "screw", "bread", "pancake", "plate", "wood_board")

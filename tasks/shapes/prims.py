@@ -4,8 +4,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from twinframe.core.geometry import frame_from_axes as frame   # the shape modules build their frames as prims.frame
+
+from twinframe.core.geometry import frame_from_axes as frame  # the shape modules build their frames as prims.frame
 from twinframe.core.lazy import lazy_import
+
 trimesh = lazy_import("trimesh")    # loaded on first use
 
 

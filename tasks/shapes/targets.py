@@ -6,10 +6,11 @@ so a scene can pose the tool's feature frame against it.
 from __future__ import annotations
 
 import numpy as np
-from twinframe.core.lazy import lazy_import
-trimesh = lazy_import("trimesh")    # loaded on first use
 
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.shapes.prims import Parts, box, frame, lathe
+
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 TARGET_PARAMS: dict[str, dict[str, float]] = {
     "nail": dict(length=0.07, shank_radius=0.0017, head_radius=0.0045, head_thickness=0.0016),

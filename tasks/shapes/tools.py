@@ -8,8 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from twinframe.tasks.shapes.prims import (Parts, box, cylinder_between, ellipse, frame, hull, lathe, lathe_between,
-                                rot_y, tube)
+from twinframe.tasks.shapes.prims import (
+    Parts,
+    box,
+    cylinder_between,
+    ellipse,
+    frame,
+    hull,
+    lathe,
+    lathe_between,
+    rot_y,
+    tube,
+)
 
 TOOL_PARAMS: dict[str, dict[str, float]] = {
     "hammer": dict(handle_length=0.30, handle_radius=0.0135, eye_length=0.030, head_width=0.024,

@@ -10,13 +10,14 @@ import math
 from typing import Any
 
 import numpy as np
-from twinframe.core.geometry import basis_across, look_rotation
-from twinframe.core.lazy import lazy_import
-o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import FeatureFrame, PointCloud, TwinFeature
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.core.geometry import basis_across, look_rotation
+from twinframe.core.lazy import lazy_import
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
 class CaptureConfig(BaseModel):

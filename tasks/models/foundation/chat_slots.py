@@ -13,11 +13,10 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from twinframe.core.errors import PipelineError
 from twinframe.core.artifacts import CandidateScore, Detections, Masks, Scores, TaskSpec, TwinSet, ViewBox
+from twinframe.core.errors import PipelineError
 from twinframe.core.fingerprint import source_fingerprint
-from twinframe.tasks.models.foundation import prompts
-from twinframe.tasks.models.foundation import replies
+from twinframe.tasks.models.foundation import prompts, replies
 from twinframe.tasks.models.foundation.http_client import ReplyError, ask_until_valid, truncate
 
 _SHARED_MODULES = ("twinframe.tasks.models.foundation.http_client", "twinframe.tasks.models.foundation.prompts", "twinframe.tasks.models.foundation.replies",

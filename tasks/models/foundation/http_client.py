@@ -19,8 +19,8 @@ from urllib.parse import urlparse
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core import codec
+from twinframe.core.errors import ConfigError, PipelineError
 
 T = TypeVar("T")
 

@@ -17,10 +17,16 @@ import cv2
 import numpy as np
 from pydantic import Field
 
-from twinframe.core.errors import PipelineError
 from twinframe.core.artifacts import Camera, TaskSpec, TwinScene, TwinSet, TwinView
+from twinframe.core.errors import PipelineError
 from twinframe.core.fingerprint import source_fingerprint
-from twinframe.tasks.models.foundation.chat_slots import ChatBackend, ChatDetector, ChatInterpreter, ChatQuadrant, ChatScorer
+from twinframe.tasks.models.foundation.chat_slots import (
+    ChatBackend,
+    ChatDetector,
+    ChatInterpreter,
+    ChatQuadrant,
+    ChatScorer,
+)
 from twinframe.tasks.models.foundation.http_client import HttpClient, RemoteSettings, check_remote, png_base64, truncate
 
 OPENAI_URL = "https://api.openai.com/v1"

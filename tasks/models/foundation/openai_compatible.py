@@ -12,9 +12,7 @@ from typing import Literal, Optional
 
 from pydantic import Field
 
-from twinframe.tasks.models.foundation import prompts
-
-from twinframe.tasks.models.foundation import replies
+from twinframe.tasks.models.foundation import prompts, replies
 from twinframe.tasks.models.foundation.chat_slots import ChatDetector, ChatInterpreter, ChatQuadrant, ChatScorer
 from twinframe.tasks.models.foundation.http_client import RemoteSettings
 from twinframe.tasks.models.foundation.openai_backend import OpenAIChatTransport

@@ -13,7 +13,6 @@ import json
 from typing import Iterable, Optional
 
 from twinframe.core.artifacts import TaskSpec
-
 from twinframe.tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS  # one closed label set for every backend
 
 # The paper's worked example, given to the model as the one demonstration of the expected answer.

@@ -14,8 +14,8 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import Detections, Masks, TwinSet
+from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.fingerprint import file_fingerprint
 from twinframe.tasks.models.box_prompts import segment_each_box
 

@@ -23,8 +23,8 @@ import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import Masks, Mesh, Scores, TwinFeature, TwinSet, TwinView
+from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.fingerprint import file_fingerprint
 from twinframe.tasks.models.foundation.http_client import HttpClient, RemoteSettings, check_remote, require_modules
 

@@ -11,15 +11,16 @@ from typing import Literal
 
 import cv2
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from twinframe.core.artifacts import Masks, Mesh, Scores, TwinFeature, TwinSet, TwinView
+from twinframe.core.errors import PipelineError
 from twinframe.core.lazy import lazy_import
+from twinframe.tasks.models.offline.procedural import raycasting_scene
+
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 trimesh = lazy_import("trimesh")    # loaded on first use
-from pydantic import BaseModel, ConfigDict, Field
 spatial = lazy_import("scipy.spatial")     # loaded on first use
-
-from twinframe.core.errors import PipelineError
-from twinframe.core.artifacts import Masks, Mesh, Scores, TwinFeature, TwinSet, TwinView
-from twinframe.tasks.models.offline.procedural import raycasting_scene
 
 
 class DepthLift:

@@ -16,7 +16,6 @@ from pydantic import BaseModel, ConfigDict, Field
 from twinframe.core.artifacts import Detections, Masks, TwinSet
 from twinframe.tasks.models.box_prompts import segment_each_box
 
-
 HARD_SHARE = 0.1       # in-box colours found outside the box four times more often than inside are background
 
 

@@ -17,10 +17,10 @@ from typing import Literal, Optional
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from twinframe.core.errors import ConfigError, PipelineError
-from twinframe.core.resources import data_path
 from twinframe.core.artifacts import FeatureType, TaskSpec
+from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.fingerprint import folder_fingerprint
+from twinframe.core.resources import data_path
 
 DEFAULT_KNOWLEDGE_DIR = data_path("knowledge")
 
@@ -70,7 +70,7 @@ class KnowledgeBase:
         for t in tasks:
             for ex in t.examples:
                 self._docs.append((t, ex, self.concepts(ex)))
-        from sklearn.feature_extraction.text import TfidfVectorizer   # slow import, only when used
+        from sklearn.feature_extraction.text import TfidfVectorizer  # slow import, only when used
 
         self._word = TfidfVectorizer(ngram_range=(1, 2), token_pattern=r"\S+", sublinear_tf=True)
         self._word_matrix = self._word.fit_transform([d[2] for d in self._docs])

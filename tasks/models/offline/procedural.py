@@ -11,16 +11,17 @@ import difflib
 from typing import Literal
 
 import numpy as np
-from twinframe.core.geometry import look_rotation
-from twinframe.core.lazy import lazy_import
-o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
-trimesh = lazy_import("trimesh")    # loaded on first use
 from pydantic import BaseModel, ConfigDict, Field
 
-from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import Camera, Mesh, TaskSpec, TwinScene, TwinSet, TwinView
+from twinframe.core.errors import ConfigError
+from twinframe.core.geometry import look_rotation
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.models.offline.procedural_scenes import RELATIONS, Relation
 from twinframe.tasks.shapes.catalog import PartedMesh, make_object, sample_params
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 # Albedo (linear 0..1 RGB) per part name: metal heads, wooden handles, glazed mugs, as a photo would show them.
 PART_COLOURS: dict[str, tuple[float, float, float]] = {

@@ -11,12 +11,13 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import numpy as np
+
 from twinframe.core.geometry import orthogonal_unit
 from twinframe.core.lazy import lazy_import
-trimesh = lazy_import("trimesh")    # loaded on first use
-
 from twinframe.tasks.shapes.catalog import PartedMesh
 from twinframe.tasks.shapes.prims import frame, tube
+
+trimesh = lazy_import("trimesh")    # loaded on first use
 
 Placement = tuple[np.ndarray, np.ndarray]          # (target2scene, feature2scene), both (4, 4)
 # What flows from one object to the other where they do not touch (water, coffee, salt): named part meshes
