@@ -13,6 +13,22 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 
 
+SLOW = ("slow: over ~3 s, mostly `twinframe` CLI subprocesses against the session's Prefect server (every test "
+        "that needs that server carries it: starting it costs ~10 s); they run by default, -m 'not slow' skips them")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", SLOW)
+
+
+def pytest_collection_modifyitems(config, items):
+    # A test that needs the Prefect server is slow by construction, even when its own call is short: one
+    # of them left in a -m "not slow" run would start the server for it.
+    for item in items:
+        if "prefect_api" in getattr(item, "fixturenames", ()) and item.get_closest_marker("slow") is None:
+            item.add_marker(pytest.mark.slow)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

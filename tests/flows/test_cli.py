@@ -6,6 +6,9 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
+
+pytestmark = pytest.mark.slow          # every test here runs `twinframe` subprocesses against the Prefect server
 
 CONFIG = "flow: feature\ntask: please put a nail in the wall\n"
 

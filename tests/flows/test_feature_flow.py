@@ -1,13 +1,15 @@
 """The feature flow end to end on the offline defaults: caching per stage, early re-run boundaries."""
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from twinframe.flows import api
 from twinframe.core.errors import ConfigError
+from twinframe.flows import api
 from twinframe.flows.engine.store import ArtifactStore
 
 REPO = Path(__file__).resolve().parents[2]
@@ -33,7 +35,11 @@ def test_demo_runs_to_a_frame_then_is_fully_cached(store):
     first = run(store)
     assert set(statuses(first).values()) == {"ran"}
     f = first.summary["frame"]
-    assert f["feature_type"] == "plane" and f["units"] == "m" and 0 <= f["confidence"] <= 1
+    assert f["feature_type"] == "plane" and f["units"] == "m" and 0.5 < f["confidence"] <= 1
+    # the demo capture's ground truth (README: 0.6 mm away); 3 mm and 3 degrees leave a margin of five
+    truth = json.loads((REPO / "configs" / "data" / "hammer_nail_truth.json").read_text())["truth_frame"]
+    assert np.linalg.norm(np.subtract(f["origin"], truth["origin"])) < 0.003
+    assert np.degrees(np.arccos(np.clip(np.dot(f["z_axis"], truth["z_axis"]), -1, 1))) < 3.0
     second = run(store)
     assert set(statuses(second).values()) == {"cached"}
     assert second.summary["frame"] == f

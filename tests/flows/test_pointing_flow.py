@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
+import numpy as np
 import pytest
 
 from twinframe.flows import api
@@ -11,6 +12,7 @@ from twinframe.flows.cli.arm import _point
 from twinframe.flows.engine.store import ArtifactStore
 from twinframe.hardware.simulator import SimulatedDofbot
 from twinframe.tasks.simulate.wheel_images import WheelImageParams, jpeg_bytes, render_wheel
+from twinframe.tasks.wheel import WheelConfig, quadrant_centroid
 
 FAST_ARM = {"seed_move_ms": 20, "settle_ms": 10, "read_timeout_s": 0.5, "retries": 1, "retry_backoff_s": 0.01}
 
@@ -34,24 +36,36 @@ def test_pointing_run_sends_exactly_the_planned_commands(tmp_path, wheel_jpg):
     assert res.error is None, res.error
     out = res.as_json()
     assert out["quadrant"] == truth.quadrant("orange")
-    assert len(out["target_base"]) == 3
+    expected = quadrant_centroid(truth.quadrant("orange"), WheelConfig())        # the flow's default wheel
+    np.testing.assert_allclose(out["target_base"], expected, atol=1e-9)
     assert out["dispatch"]["executed"] is True
     assert moves == [c["servo_deg"] for c in out["dispatch"]["commands"]]
     assert json.loads(json.dumps(out))["flow"] == "pointing"
 
 
 def test_answer_outside_the_label_set_fails_clearly_and_nothing_moves(tmp_path, wheel_jpg):
-    path, _ = wheel_jpg
+    path, truth = wheel_jpg
+    store = ArtifactStore(tmp_path / "s")
     with SimulatedDofbot(seed_move_ms=20) as arm:
         cfg = {"flow": "pointing", "task": "point to the thing over there", "capture": {"image": str(path)},
                "arm": {"link": arm.tcp_url, "execute": True, **FAST_ARM}}
-        res = api.execute(api.load(None, data=cfg), store=ArtifactStore(tmp_path / "s"), use_prefect=False)
-        assert arm.received == []
+        res = api.execute(api.load(None, data=cfg), store=store, use_prefect=False)
+        nothing = list(arm.received)
+        # the same arm settings with a task it recognizes: the link is live, so the silence above was the refusal
+        ok = api.execute(api.load(None, data={**cfg, "task": "point to the orange colour"}), store=store,
+                         use_prefect=False)
+        moves = arm.moves()
+    assert nothing == []
     assert res.summary["quadrant"] == "not_recognized"
     assert res.error is not None and "is not one of upper_left" in str(res.error)
     assert "dispatch" not in res.summary
+    assert ok.error is None, ok.error
+    out = ok.as_json()
+    assert out["quadrant"] == truth.quadrant("orange") and out["dispatch"]["executed"] is True
+    assert moves == [c["servo_deg"] for c in out["dispatch"]["commands"]] and len(moves) >= 3
 
 
+@pytest.mark.slow
 def test_prompt_loop_asks_again_after_not_recognized(prefect_api, tmp_path, wheel_jpg):
     path, _ = wheel_jpg
     said, asked = [], iter(["point to the blue colour", ""])

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
+from twinframe.core.artifacts import FeatureFrame
 from twinframe.core.errors import SafetyError
 from twinframe.hardware.arm.model import load_arm_model
 from twinframe.hardware.dispatch import DispatchConfig, DispatchError, DispatchLog, dispatch
 from twinframe.hardware.simulator import SimulatedDofbot
-from twinframe.core.artifacts import FeatureFrame
 from twinframe.tasks.motion import MotionConfig, plan_from_frame
 
 FAST = dict(read_timeout_s=0.5, settle_ms=10, seed_move_ms=20, retries=1, retry_backoff_s=0.01)
@@ -31,11 +31,15 @@ def sim(model):
 
 
 def test_dry_run_sends_nothing(plan, model, sim):
-    log = dispatch(plan, model, DispatchConfig(link=sim.tcp_url, **FAST))
+    cfg = DispatchConfig(link=sim.tcp_url, protocol="seed-tcp", **FAST)
+    log = dispatch(plan, model, cfg)
     assert not log.executed and log.sent == [] and sim.received == []
     assert len(log.frames) == len(plan.commands) and log.frames[0].startswith("$20") and len(log.frames[0]) == 22
     assert log.commands[2]["pose"] == plan.commands[2].pose
     assert DispatchLog.from_parts(log.parts()) == log
+    # the simulator was listening all along: executing the same settings delivers exactly the frames shown
+    done = dispatch(plan, model, cfg.model_copy(update={"execute": True}))
+    assert done.completed and [r["raw"] for r in sim.records()] == log.frames == done.frames
 
 
 def test_seed_tcp_simulator_receives_exactly_the_plan(plan, model, sim):

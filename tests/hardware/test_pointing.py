@@ -3,15 +3,15 @@ import numpy as np
 import pytest
 
 from twinframe.core.errors import PipelineError
+from twinframe.hardware.arm.kinematics import fk
 from twinframe.hardware.arm.model import load_arm_model
 from twinframe.hardware.camera import capture_image
 from twinframe.hardware.dispatch import DispatchConfig, dispatch
 from twinframe.hardware.simulator import ImageServer, SimulatedDofbot
-from twinframe.hardware.arm.kinematics import fk
 from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant
 from twinframe.tasks.motion import MotionConfig, plan_to_point
-from twinframe.tasks.wheel import NOT_RECOGNIZED, WheelConfig, normalize_quadrant, quadrant_centroid
 from twinframe.tasks.simulate.wheel_images import WheelImageParams, jpeg_bytes, render_wheel
+from twinframe.tasks.wheel import NOT_RECOGNIZED, WheelConfig, normalize_quadrant, quadrant_centroid
 
 FAST = dict(read_timeout_s=0.5, settle_ms=10, seed_move_ms=20, retries=1, retry_backoff_s=0.01)
 
@@ -57,10 +57,21 @@ class _Chatty:
 
 
 def test_answer_outside_the_label_set_is_a_clear_failure_and_nothing_moves():
-    model, wheel = load_arm_model(), WheelConfig()
-    img, _ = render_wheel(WheelImageParams())
+    model, wheel, motion = load_arm_model(), WheelConfig(), MotionConfig(move_time_ms=20)
+    img, truth = render_wheel(WheelImageParams())
     with SimulatedDofbot(model=model, seed_move_ms=20) as arm:
+        cfg = DispatchConfig(link=arm.tcp_url, protocol="seed-tcp", execute=True, **FAST)
+
+        def point_and_send(backend):                    # the whole path, the arm connected and listening
+            label, _, plan = _point(img, "point to the orange colour", backend, model, wheel, motion)
+            return label, plan, dispatch(plan, model, cfg)
+
         assert normalize_quadrant(_Chatty().quadrant(img, "point to the orange colour")) == NOT_RECOGNIZED
         with pytest.raises(PipelineError, match="not_recognized.*is not one of upper_left"):
-            _point(img, "point to the orange colour", _Chatty(), model, wheel, MotionConfig())
+            point_and_send(_Chatty())
         assert arm.received == []
+        label, plan, log = point_and_send(ColourQuadrant())   # the same link and path reach the arm with a label
+        received = arm.moves()
+    assert label == truth.quadrant("orange") and log.completed
+    assert received == [c.servo_deg for c in plan.commands] and len(received) >= 3
+    assert [r.kind for r in arm.received] == ["move6"] * len(received)   # nothing else arrived before

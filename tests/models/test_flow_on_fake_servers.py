@@ -11,15 +11,15 @@ import json
 import numpy as np
 import pytest
 
+from tests.models.fake_providers import HEAD_X1, OBJECT_BOX, FakeProvider, backends_yaml, feature_responders
+from tests.models.test_no_key_leaks import assert_no_key_anywhere
 from twinframe.flows.pipelines.feature import FEATURE
 from twinframe.tasks.models.foundation.anthropic_backend import ClaudeInterpreter, ClaudeScorer
-from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
 from twinframe.tasks.models.foundation.openai_backend import DalleTwin
 from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
 from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor
+from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
 from twinframe.tasks.twin import TwinConfig
-from tests.models.fake_providers import HEAD_X1, OBJECT_BOX, FakeProvider, backends_yaml, feature_responders
-from tests.models.test_no_key_leaks import assert_no_key_anywhere
 
 MODEL_STAGES = ("interpret", "twin", "detect", "segment", "score", "reconstruct")
 
@@ -53,12 +53,10 @@ def test_model_slots_chain_in_process(fakes):
     assert feat.feature_type == "plane" and pts[:, 0].min() > 0  # the head's side of the face
 
 
+@pytest.mark.slow
 def test_feature_flow_on_fake_servers_via_the_cli(cli, fakes, tmp_path):
     stages = [s.name for s in FEATURE.stages]
-    missing = [s for s in MODEL_STAGES if s not in stages]
-    if missing:
-        pytest.skip(f"the feature flow has no {', '.join(missing)} stage yet (flows/dag.py), so not every model "
-                    "slot can be switched to a fake provider")
+    assert stages[:len(MODEL_STAGES)] == list(MODEL_STAGES), f"the feature flow's stages are {stages}"
     urls = {k: v.base_url for k, v in fakes.items()}
     cfg = tmp_path / "run.yaml"
     cfg.write_text("flow: feature\ntask: please put a nail in the wall\n" + backends_yaml(urls, list(MODEL_STAGES)))
@@ -85,6 +83,7 @@ def test_feature_flow_on_fake_servers_via_the_cli(cli, fakes, tmp_path):
     assert_no_key_anywhere([first], cli.store)                    # the fakes demanded the sentinel key
 
 
+@pytest.mark.slow
 def test_pointing_flow_with_gpt4o_on_a_fake_server(cli, key_env, tmp_path):
     import cv2
 
@@ -107,7 +106,9 @@ def test_pointing_flow_with_gpt4o_on_a_fake_server(cli, key_env, tmp_path):
         lost = cli("run", cfg, "--json", "--set", "task=point to the teal colour")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    assert out["quadrant"] == "upper_right" and len(out["target_base"]) == 3
+    assert out["quadrant"] == "upper_right"
+    from twinframe.tasks.wheel import WheelConfig, quadrant_centroid
+    np.testing.assert_allclose(out["target_base"], quadrant_centroid("upper_right", WheelConfig()), atol=1e-9)
     assert fake.requests[0].images[0].shape == (120, 160, 3)
     assert "upper_left, upper_right, lower_left, lower_right" in user_text(fake.requests[0])
     assert json.loads(lost.stdout)["quadrant"] == "not_recognized"          # outside the closed set, twice

@@ -6,11 +6,25 @@ from typing import Literal, Optional
 
 import pytest
 
-from twinframe.core.errors import ConfigError, PipelineError
-from twinframe.tasks.models.foundation.http_client import HttpClient, RemoteSettings, ask_until_valid, redact, ReplyError
 from tests.models.conftest import FAST, SENTINEL_KEY
-from tests.models.fake_providers import (Drop, FakeProvider, Reply, Slow, openai_chat, openai_error, rate_limited,
-                                         refused_url)
+from tests.models.fake_providers import (
+    Drop,
+    FakeProvider,
+    Reply,
+    Slow,
+    openai_chat,
+    openai_error,
+    rate_limited,
+    refused_url,
+)
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.tasks.models.foundation.http_client import (
+    HttpClient,
+    RemoteSettings,
+    ReplyError,
+    ask_until_valid,
+    redact,
+)
 
 
 class _Settings(RemoteSettings):
@@ -131,7 +145,8 @@ def test_redact_replaces_images_and_the_key():
                                             {"text": f"echo {SENTINEL_KEY}"}]}],
                   "source": {"type": "base64", "data": png}}, SENTINEL_KEY)
     assert rec["messages"][0]["content"][0]["image_url"]["url"]["bytes"] == 404
-    assert len(rec["source"]["data"]["sha256"]) == 64
+    import hashlib
+    assert rec["source"]["data"]["sha256"] == hashlib.sha256(b"\x89PNG" + bytes(400)).hexdigest()   # of the bytes
     assert SENTINEL_KEY not in repr(rec) and "[redacted]" in repr(rec)
 
 

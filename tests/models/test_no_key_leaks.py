@@ -8,11 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.models.conftest import FAST, SENTINEL_KEY
+from tests.models.fake_providers import (
+    FakeProvider,
+    anthropic_message,
+    backends_yaml,
+    feature_responders,
+    openai_chat,
+    rate_limited,
+)
+from twinframe.core.errors import PipelineError
 from twinframe.tasks.models.foundation.anthropic_backend import ClaudeQuadrant
 from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
-from tests.models.conftest import FAST, SENTINEL_KEY
-from tests.models.fake_providers import (FakeProvider, anthropic_message, backends_yaml, feature_responders,
-                                         openai_chat, rate_limited)
 
 
 def _walk_bytes(root: Path):
@@ -31,10 +38,14 @@ def test_no_exchange_holds_the_key_even_when_the_service_echoes_it(key_env, twin
         assert q.quadrant(np.zeros((8, 8, 3), np.uint8), "blue-green") == "lower_left"
         d = CompatibleDetector(CompatibleDetector.Settings(base_url=o.base_url + "/v1",
                                                            api_key_env="OPENAI_API_KEY", **FAST))
-        with pytest.raises(Exception) as err:
+        with pytest.raises(PipelineError) as err:          # the echo holds no box: re-asked, then refused
             d.detect(twins, spec)
         backends += [q, d]
-    assert SENTINEL_KEY not in str(err.value)
+    message = str(err.value)                               # what the user reads: the reply quoted, the key not
+    assert message.startswith("detect view 0 (openai-compatible cogvlm2): the model's reply did not fit the "
+                              "expected answer 2 times") and "the reply holds no bounding box" in message
+    assert "last reply: 'your key [redacted] is fine; lower_left'" in message
+    assert SENTINEL_KEY not in message
     for b in backends:
         blob = json.dumps(b.exchanges)
         assert b.exchanges and SENTINEL_KEY not in blob and "[redacted]" in blob
@@ -54,6 +65,7 @@ def assert_no_key_anywhere(procs, store: Path) -> None:
             assert SENTINEL_KEY.encode() not in data, f"the key leaked into {path}"
 
 
+@pytest.mark.slow
 def test_no_key_in_the_store_or_the_output_of_failing_runs(cli, tmp_path, monkeypatch):
     """Failures print messages built from replies: a refused key and a wrong URL (the successful runs are
     checked in test_flow_on_fake_servers)."""

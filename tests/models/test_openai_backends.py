@@ -6,14 +6,20 @@ import json
 import numpy as np
 import pytest
 
-from twinframe.core.errors import PipelineError
+from tests.models.conftest import FAST, tiny_masks
+from tests.models.fake_providers import FakeProvider, Reply, openai_chat, openai_images, rate_limited, user_text
 from twinframe.core.artifacts import TwinSet
-from twinframe.tasks.models.foundation.openai_backend import DalleTwin, OpenAIDetector, OpenAIInterpreter, OpenAIQuadrant, OpenAIScorer
+from twinframe.core.errors import PipelineError
+from twinframe.tasks.models.foundation.openai_backend import (
+    DalleTwin,
+    OpenAIDetector,
+    OpenAIInterpreter,
+    OpenAIQuadrant,
+    OpenAIScorer,
+)
 from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
 from twinframe.tasks.models.foundation.prompts import PAPER_EXAMPLE_ANSWER
 from twinframe.tasks.twin import TwinConfig
-from tests.models.conftest import FAST, tiny_masks
-from tests.models.fake_providers import FakeProvider, Reply, openai_chat, openai_images, rate_limited, user_text
 
 
 def _make(cls, fake, **kw):
@@ -111,7 +117,8 @@ def test_compatible_detector_reasks_then_fails_showing_the_reply(twins, spec):
     script = (openai_chat("The striking face is on the left."),)
     with FakeProvider("openai", lambda r: openai_chat("[[083,167,417,500]]"), script=script) as fake:
         det = _make(CompatibleDetector, fake).detect(twins, spec)
-    assert det.boxes[0].box_xyxy is not None and len(fake.requests) == 5
+    assert det.boxes[0].box_xyxy == pytest.approx((4.0, 8.0, 20.0, 24.0), abs=0.05)   # the re-asked answer, used
+    assert len(fake.requests) == 5                                  # view 0 asked twice, views 1-3 once
     assert "[[x0,y0,x1,y1]]" in fake.requests[1].json["messages"][-1]["content"]
     with FakeProvider("openai", lambda r: openai_chat("I cannot tell.")) as fake:
         with pytest.raises(PipelineError, match=r"detect view 0 \(openai-compatible cogvlm2\).*I cannot tell"):

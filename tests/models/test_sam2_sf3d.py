@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twinframe.core.errors import ConfigError, PipelineError
-from twinframe.core.artifacts import CandidateScore, Detections, Masks, Scores, TwinSet, ViewBox
-from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor, framed_rgba, project
-from twinframe.tasks.models.foundation.sam2_backend import Sam2Segmenter
 from tests.models.fake_providers import FakeProvider, Reply, refused_url
+from twinframe.core.artifacts import CandidateScore, Detections, Masks, Scores, TwinSet, ViewBox
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.tasks.models.foundation.sam2_backend import Sam2Segmenter
+from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor, framed_rgba, project
 
 
 def _module(name, **attrs):
@@ -108,7 +108,7 @@ def _one_view(size=96):
     base = tiny_twins(1, size)
     twins = TwinSet((type(base.views[0])(rgb, base.views[0].camera),), base.scene)
     scores = Scores(candidates=[CandidateScore(view=0, score=1.0, reason="r")], chosen=0, backend="t",
-                    **({"feature_type": "plane"} if "feature_type" in Scores.model_fields else {}))
+                    feature_type="plane")
     return twins, Masks((mask,), ("",), "t"), scores
 
 
@@ -123,7 +123,6 @@ def test_framing_matches_sf3d_resize_foreground():
     assert project(np.zeros((1, 3)), (x0, y0, side), 40, 1.6)[0] == pytest.approx([x0 + side / 2, y0 + side / 2])
 
 
-@pytest.mark.skipif("feature_type" not in Scores.model_fields, reason="Scores has no feature_type field yet")
 def test_sf3d_endpoint_mesh_is_labelled_by_projecting_the_mask():
     glb = _cube_glb()
     with FakeProvider("plain", lambda r: Reply(200, glb, {"content-type": "model/gltf-binary"})) as fake:
@@ -141,7 +140,6 @@ def test_sf3d_endpoint_mesh_is_labelled_by_projecting_the_mask():
     assert rec.exchanges[0]["reply"]["glb"]["bytes"] == len(glb)
 
 
-@pytest.mark.skipif("feature_type" not in Scores.model_fields, reason="Scores has no feature_type field yet")
 def test_sf3d_endpoint_failures():
     twins, masks, scores = _one_view()
     with FakeProvider("plain", lambda r: Reply(200, b"not a glb", {"content-type": "model/gltf-binary"})) as fake:

@@ -9,20 +9,22 @@ import pytest
 import yaml
 
 from twinframe.core.artifacts import TaskSpec
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.detect import DetectConfig, detect
-from twinframe.tasks.simulate.ground_truth import lifted_point_precision, mask_iou as iou
+from twinframe.tasks.models.offline.knowledge import DEFAULT_KNOWLEDGE_DIR
 from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
 from twinframe.tasks.score import ScoreConfig, score
 from twinframe.tasks.segment import SegmentConfig, segment
+from twinframe.tasks.simulate.ground_truth import lifted_point_precision
+from twinframe.tasks.simulate.ground_truth import mask_iou as iou
 from twinframe.tasks.twin import TwinConfig, make_twins
-from twinframe.flows.pipelines.slots import default_backend
 
-KNOWLEDGE = Path(__file__).resolve().parents[2] / "configs" / "knowledge"
+# The folder the offline interpreter reads (package data), not a path guessed from the checkout: a knowledge
+# base that moved or did not ship fails test_the_knowledge_base_is_present instead of leaving nothing to test.
+KNOWLEDGE = Path(DEFAULT_KNOWLEDGE_DIR)
 
 
 def _kb_tasks():
-    if not KNOWLEDGE.is_dir():
-        return []
     tasks = []
     for f in sorted(KNOWLEDGE.glob("*.yaml")):
         tasks += (yaml.safe_load(f.read_text()) or {}).get("tasks", [])
@@ -47,6 +49,8 @@ def test_knowledge_base_task_finds_its_feature_on_the_twin(task):
 
 
 def test_the_knowledge_base_is_present():
-    if not KNOWLEDGE.is_dir():
-        pytest.skip("no configs/knowledge in this checkout")
-    assert len(_kb_tasks()) >= 9
+    assert KNOWLEDGE.is_dir(), f"the knowledge base {KNOWLEDGE} is missing"
+    tasks = _kb_tasks()
+    assert len(tasks) >= 9
+    ids = [t["id"] for t in tasks]
+    assert len(set(ids)) == len(ids) and {"hammer_nail", "mug_place"} <= set(ids)

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from twinframe.core.errors import SafetyError
-from twinframe.hardware.arm.model import load_arm_model
 from twinframe.core.artifacts import ARTIFACT_TYPES, FeatureFrame
+from twinframe.core.errors import SafetyError
 from twinframe.hardware.arm.kinematics import fk
+from twinframe.hardware.arm.model import load_arm_model
 from twinframe.hardware.arm.safety import JointPlan, MotionConfig, check_commands, check_plan
 from twinframe.tasks.motion import plan_from_frame, plan_to_point
 
@@ -91,7 +91,7 @@ def test_check_plan_catches_a_tampered_plan(model):
     cmds = list(plan.commands)
     cmds[2] = cmds[2].model_copy(update={"servo_deg": [90.0, 10.0, 10.0, 90.0, 90.0, 180.0]})
     bad = plan.model_copy(update={"commands": cmds})
-    with pytest.raises(SafetyError):
+    with pytest.raises(SafetyError, match=r"^safety: pose '[^']+' \(servo_deg \[.*\]\): .*; nothing was sent"):
         check_plan(bad, model, MotionConfig(max_step_deg=180))
 
 

@@ -7,12 +7,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twinframe.core.errors import PipelineError
-from twinframe.tasks.shapes import catalog as shapes
 from twinframe.core.artifacts import ARTIFACT_TYPES, PointCloud
-from twinframe.tasks.simulate.capture import CaptureConfig, feature_samples, look_at_object2camera, simulate_capture, twin_feature_from_shape
+from twinframe.core.errors import PipelineError
 from twinframe.tasks.frame import FrameConfig, fit_frame
-from twinframe.tasks.register.stage import Registration, RegisterConfig, register
+from twinframe.tasks.register.stage import RegisterConfig, Registration, register
+from twinframe.tasks.shapes import catalog as shapes
+from twinframe.tasks.simulate.capture import (
+    CaptureConfig,
+    feature_samples,
+    look_at_object2camera,
+    simulate_capture,
+    twin_feature_from_shape,
+)
 
 CAPTURE = CaptureConfig(resolution_px=(480, 360))
 
@@ -46,7 +52,6 @@ def test_known_pose_and_scale_are_recovered(mug_case):
     angle = np.degrees(np.arccos(np.clip((np.trace(R.T @ o2c[:3, :3]) - 1) / 2, -1, 1)))
     assert angle < 3.0
     probe = np.array([0.0, 0.0, 0.05, 1.0])                                # a point on the twin's axis
-    assert np.linalg.norm(T @ (probe * [1.15, 1.15, 1.15, 1]) - T @ probe) > 0   # sanity: T is not the identity
     assert np.linalg.norm((T @ probe)[:3] - (o2c @ (probe * [1.15, 1.15, 1.15, 1]))[:3]) < 0.004
     np.testing.assert_allclose(reg.transforms["cloud2twin"] @ T, np.eye(4), atol=1e-9)
     assert reg.fitness > 0.8 and reg.inlier_rmse_m < 0.003
@@ -120,10 +125,48 @@ def test_a_cloud_of_another_tool_is_refused():
         register(twin, cloud, RegisterConfig())
 
 
-def test_baseline_methods_run_and_say_which_they_are(mug_case):
-    twin, cloud, _, _ = mug_case
-    reg = register(twin, cloud, RegisterConfig(method="icp", min_fitness=0.0, min_coverage=0.0))   # it often fails
-    assert reg.method == "icp" and reg.transforms["twin2cloud"].shape == (4, 4)
+@pytest.fixture(scope="module")
+def moved_mug():
+    """The mug twin's own surface, resampled (another seed than register's), turned 20 degrees about an oblique
+    axis, moved 45 cm in front of the sensor, with 0.3 mm of noise: a cloud whose twin2cloud is known exactly.
+    Complete and rigid, so the local baselines (centroid start, no scale or a spread-ratio scale) can find it."""
+    from scipy.spatial.transform import Rotation
+
+    from twinframe.tasks.register.twin import sample_twin
+
+    twin = twin_feature_from_shape(shapes.make_object("mug"), "opening")
+    rng = np.random.default_rng(2)
+    axis = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
+    truth = np.eye(4)
+    truth[:3, :3], truth[:3, 3] = Rotation.from_rotvec(np.radians(20.0) * axis).as_matrix(), [0.03, -0.02, 0.45]
+    pts = sample_twin(twin, RegisterConfig().voxel_size_m, seed=12).points
+    return twin, PointCloud(pts @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0.0, 3e-4, pts.shape)), truth
+
+
+# Tolerances: the cloud is the twin's surface itself, so a method that converges leaves only the sampling error
+# (points 2.5 mm apart, 0.3 mm noise), a fraction of the 2.5 mm voxel: 1 mm at the mug's farthest vertex and
+# 0.5 degree (seen: under 0.2 mm and 0.15 degree over seeds). icp and paper fit no scale: exactly 1. fpfh takes
+# its scale from the ratio of the clouds' spreads, not from the fit, and that ratio of two different samples
+# stays within 1.5 % (seen 0.986-1.001 over seeds): for it 3 % and 3 mm (3 % of the ~9 cm from the mug's centre
+# to its farthest vertex). A method that stops short of converging (the start is 20 degrees off) fails the angle.
+@pytest.mark.parametrize("method, scale_tol, dev_tol_m", [("icp", 1e-9, 0.001), ("fpfh", 0.03, 0.003),
+                                                          ("paper", 1e-9, 0.001)], ids=["icp", "fpfh", "paper"])
+def test_baseline_methods_recover_a_known_pose_and_say_which_they_are(moved_mug, method, scale_tol, dev_tol_m):
+    twin, cloud, truth = moved_mug
+    reg = register(twin, cloud, RegisterConfig(method=method))          # the default min_fitness and min_coverage
+    assert reg.method == method
+    T = reg.transforms["twin2cloud"]
+    s = np.cbrt(np.linalg.det(T[:3, :3]))
+    assert abs(s - 1.0) < scale_tol
+    R = T[:3, :3] / s
+    angle = np.degrees(np.arccos(np.clip((np.trace(R.T @ truth[:3, :3]) - 1) / 2, -1, 1)))
+    assert angle < 0.5
+    v = np.asarray(twin.mesh.vertices)
+    assert np.linalg.norm(v @ T[:3, :3].T + T[:3, 3] - (v @ truth[:3, :3].T + truth[:3, 3]), axis=1).max() < dev_tol_m
+    assert reg.fitness > 0.95 > RegisterConfig().min_fitness
+    agreement = next(d for d in reg.diagnostics if d["step"] == "agreement")
+    assert agreement["coverage"] > 0.95 > RegisterConfig().min_coverage
+    assert method in [d["step"].split("_")[0] for d in reg.diagnostics]   # the method's own step ran
 
 
 def test_real_hammer_scan_against_the_procedural_twin():

@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
+from tests.tasks.feature_fixtures import spec_for, twins_for
 from twinframe.core.artifacts import Camera, Detections, TwinScene, TwinSet, TwinView, ViewBox
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.detect import DetectConfig, detect
 from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
 from twinframe.tasks.segment import SegmentConfig, segment
 from twinframe.tasks.simulate.ground_truth import mask_iou as iou
-from twinframe.flows.pipelines.slots import default_backend
-from tests.tasks.feature_fixtures import spec_for, twins_for
 
 
 def _synthetic(n_views=4):
@@ -38,7 +38,7 @@ def test_grabcut_cuts_the_boxed_surface_from_its_neighbours():
 
 
 def test_missing_and_degenerate_boxes_get_reasons_not_errors():
-    twins, _ = _synthetic(4)
+    twins, disc = _synthetic(4)
     dets = Detections(query="q", boxes=[
         ViewBox(view=0, box_xyxy=None, reason="hidden: 3 px visible"),
         ViewBox(view=1, box_xyxy=(50, 50, 51, 90), confidence=0.5),             # one pixel wide
@@ -48,7 +48,7 @@ def test_missing_and_degenerate_boxes_get_reasons_not_errors():
     assert masks.masks[0] is None and "hidden: 3 px visible" in masks.reasons[0]
     assert masks.masks[1] is None and "degenerate box" in masks.reasons[1]
     assert masks.masks[2] is None and "degenerate box" in masks.reasons[2]
-    assert masks.masks[3] is not None
+    assert iou(masks.masks[3], disc) > 0.9                          # the good box still gets its disc
 
 
 def test_a_box_of_white_background_only_gives_no_mask():

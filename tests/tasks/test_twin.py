@@ -6,12 +6,12 @@ import pytest
 import trimesh
 from pydantic import ValidationError
 
-from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import TaskSpec, TwinSet
+from twinframe.core.errors import ConfigError
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.models.offline.procedural import ProceduralTwin, raycasting_scene
 from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
 from twinframe.tasks.twin import TwinConfig, make_twins
-from twinframe.flows.pipelines.slots import default_backend
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
                  "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex"}
@@ -30,7 +30,7 @@ def test_config_fixes_four_views_and_is_frozen():
     cfg = TwinConfig()
     with pytest.raises(ValidationError):
         cfg.seed = 2
-    with pytest.raises(ValidationError):
+    with pytest.raises(ValidationError, match=r"scale_range must be 0 < low <= high, got \(1\.2, 1\.0\)"):
         TwinConfig(scale_range=(1.2, 1.0))
 
 

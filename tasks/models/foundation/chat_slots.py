@@ -114,8 +114,8 @@ class ChatScorer(ChatBackend):
                 why = masks.reasons[i] if i < len(masks.reasons) and masks.reasons[i] else "no mask"
                 cands.append(CandidateScore(view=i, score=0.0, reason=f"not scored: {why}"))
         chosen = max(views, key=lambda v: (by_view[v].score, -v))
-        extra = {"feature_type": spec.feature_type} if "feature_type" in Scores.model_fields else {}
-        return Scores(candidates=cands, chosen=chosen, backend=f"{self.settings.kind}:{self.settings.model}", **extra)
+        return Scores(candidates=cands, chosen=chosen, backend=f"{self.settings.kind}:{self.settings.model}",
+                      feature_type=spec.feature_type)
 
 
 class ChatQuadrant(ChatBackend):
