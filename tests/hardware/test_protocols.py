@@ -1,4 +1,4 @@
-"""Wire bytes of both protocols against hand-worked examples (HARDWARE.md) and the stream framer."""
+"""Wire bytes of both protocols against hand-worked examples (docs/hardware.md) and the stream framer."""
 import pytest
 
 from twinframe.hardware import protocols as P

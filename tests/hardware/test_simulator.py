@@ -85,7 +85,7 @@ def test_simulator_refuses_non_loopback_and_link_reports_refused_port():
 
 def test_read_timeout_is_reported(sim):
     with Link(sim.tcp_url, timeout_s=0.2) as link:
-        link.write(P.seed_frame([90] * 6))            # the seed server never replies
+        link.write(P.seed_frame([90] * 6))            # the robot server never replies
         with pytest.raises(LinkError, match="no reply frame"):
             link.read_frame()
 

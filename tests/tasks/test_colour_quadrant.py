@@ -55,7 +55,7 @@ def test_answers_outside_the_wheel_are_not_recognized():
     blank = be.analyse(grey, "point to the orange colour")
     assert blank.label == NOT_RECOGNIZED and ("wheel" in blank.reason or "coloured" in blank.reason)
     strict = ColourQuadrant(ColourQuadrant.Settings(max_hue_error_deg=10))
-    green = strict.analyse(img, "point to the green colour")      # the seed's four colours hold no green
+    green = strict.analyse(img, "point to the green colour")      # the pointing paper's four colours hold no green
     assert green.label == NOT_RECOGNIZED and "looks green" in green.reason
 
 

@@ -27,7 +27,7 @@ def test_upright_pose_is_straight_up(model):
 
 
 def test_paper_closed_form_position_matches_dh_chain(model):
-    # seed-001 Section 3.1: p = (c1 k, s1 k, d1 + a2 s2 + a3 s23 - d5 cos(234)) with DH angles
+    # the pointing paper, Section 3.1: p = (c1 k, s1 k, d1 + a2 s2 + a3 s23 - d5 cos(234)) with DH angles
     q = _random_q(model, 200, 1)
     L, off = model.links, model.dh_array[:, 0]
     t = q + off
