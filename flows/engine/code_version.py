@@ -67,7 +67,7 @@ def closure(roots: tuple[str, ...]) -> tuple[str, ...]:
 
 def cache_clear() -> None:
     """Forget what was read (after a source file changed in the same process, as tests do)."""
-    for f in (source_hash, closure, _imports, _origin, _is_package, _source):
+    for f in (source_hash, closure, _imports, _spec, _source):
         f.cache_clear()
 
 
@@ -87,30 +87,28 @@ def _code_names(code: types.CodeType) -> Iterable[str]:
             yield from _code_names(const)
 
 
-@lru_cache(maxsize=None)
 def _origin(name: str) -> str | None:
-    """The source file of module `name`, or None when there is none. Only packages are ever imported to find it
-    (a name under a plain module, `pkg.mod.Class`, is refused before find_spec would import `pkg.mod`)."""
-    parent = name.rpartition(".")[0]
-    if parent and not _is_package(parent):
-        return None
-    try:
-        spec = importlib.util.find_spec(name)
-    except (ImportError, ValueError, AttributeError):
-        return None
+    """The source file of module `name`, or None when there is none."""
+    spec = _spec(name)
     return spec.origin if spec is not None and spec.origin not in (None, "built-in", "frozen") else None
 
 
-@lru_cache(maxsize=None)
 def _is_package(name: str) -> bool:
+    spec = _spec(name)
+    return spec is not None and spec.submodule_search_locations is not None
+
+
+@lru_cache(maxsize=None)
+def _spec(name: str):
+    """find_spec, but only packages are ever imported to answer: a name under a plain module (`pkg.mod.Class`)
+    is refused before find_spec would import `pkg.mod`."""
     parent = name.rpartition(".")[0]
     if parent and not _is_package(parent):
-        return False
+        return None
     try:
-        spec = importlib.util.find_spec(name)
+        return importlib.util.find_spec(name)
     except (ImportError, ValueError, AttributeError):
-        return False
-    return spec is not None and spec.submodule_search_locations is not None
+        return None
 
 
 @lru_cache(maxsize=None)
