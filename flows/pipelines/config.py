@@ -96,23 +96,96 @@ def build_run_model(flow: str, stages, slots: dict[str, dict[str, type]], extra_
     )
 
 
+# A run config has a few hundred YAML nodes; these bound what a hostile or broken file can cost before any
+# validation (an alias bomb, `&a [*a, *a, ...]` nested a few levels, is small on disk and huge once expanded).
+MAX_CONFIG_BYTES = 4 * 2**20
+MAX_YAML_NODES = 100_000            # nodes after every alias is expanded, as the loaded dicts and lists hold them
+MAX_YAML_DEPTH = 64
+
+
 def read_yaml(path: Path) -> dict:
     try:
-        text = Path(path).read_text()
+        size = Path(path).stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(f"config file {path} is {size / 2**20:.1f} MiB, larger than the "
+                              f"{MAX_CONFIG_BYTES // 2**20} MiB a run config may be; give the YAML run config "
+                              "(configs/ holds examples), not a data file")
+        raw = Path(path).read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"config file {path} does not exist; check the path (configs/ holds examples)") from None
+    except IsADirectoryError:
+        raise ConfigError(f"config file {path} is a folder; give the YAML file itself "
+                          "(configs/ holds examples)") from None
     except OSError as e:
         raise ConfigError(f"config file {path} cannot be read: {e.strerror}") from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"{path}: not valid YAML{where}: {getattr(e, 'problem', e)}") from None
+        text = raw.decode("utf-8-sig")
+        if "\x00" in text:
+            raise UnicodeDecodeError("utf-8", raw, raw.index(b"\x00"), raw.index(b"\x00") + 1, "NUL byte")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not a text YAML file (byte 0x{raw[e.start]:02x} at offset {e.start} is not "
+                          "UTF-8 text); give a UTF-8 YAML run config (configs/ holds examples)") from None
+    data = load_yaml_text(text, str(path))
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a run config is a YAML mapping with at least `flow:` and `task:`, "
                           f"got {type(data).__name__}")
     return data
+
+
+def load_yaml_text(text: str, source: str):
+    """yaml.safe_load, refusing before construction a document that expands (aliases included) to more
+    than MAX_YAML_NODES nodes or nests deeper than MAX_YAML_DEPTH, or whose aliases refer to themselves."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_expanded_size(node, source)
+        return loader.construct_document(node)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"{source}: not valid YAML{where}: {getattr(e, 'problem', None) or e}") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: the YAML nests deeper than {MAX_YAML_DEPTH} levels; a run config nests "
+                          "a few levels (stages.register.voxel_size_m)") from None
+    finally:
+        loader.dispose()
+
+
+def _check_expanded_size(root: yaml.Node, source: str) -> None:
+    """Count the nodes of the tree that `root` expands to, each shared (aliased) node once per use."""
+    sizes: dict[int, int] = {}
+    open_nodes: set[int] = set()
+
+    def size(node: yaml.Node, depth: int) -> int:
+        if id(node) in sizes:
+            return sizes[id(node)]
+        if depth > MAX_YAML_DEPTH:
+            raise ConfigError(f"{source}: the YAML nests deeper than {MAX_YAML_DEPTH} levels; a run config "
+                              "nests a few levels (stages.register.voxel_size_m)")
+        if id(node) in open_nodes:
+            raise ConfigError(f"{source}: a YAML alias refers to a node that contains it (a recursive "
+                              "structure); a run config is a plain tree, remove the alias")
+        open_nodes.add(id(node))
+        if isinstance(node, yaml.SequenceNode):
+            children = list(node.value)
+        elif isinstance(node, yaml.MappingNode):
+            children = [n for pair in node.value for n in pair]
+        else:
+            children = []
+        total = 1
+        for child in children:
+            total += size(child, depth + 1)
+            if total > MAX_YAML_NODES:
+                raise ConfigError(f"{source}: the YAML expands to more than {MAX_YAML_NODES} values once its "
+                                  "aliases (*name) are replaced by what their anchors (&name) hold; a run config "
+                                  "has a few hundred, so remove the repeated aliases")
+        open_nodes.discard(id(node))
+        sizes[id(node)] = total
+        return total
+
+    size(root, 0)
 
 
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
@@ -123,8 +196,10 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
         if not sep or not key.strip():
             raise ConfigError(f"--set {item!r}: expected key.path=value, e.g. --set stages.twin.seed=3")
         try:
-            value = yaml.safe_load(raw) if raw.strip() else ""
-        except yaml.YAMLError:
+            value = load_yaml_text(raw, f"--set {key.strip()}") if raw.strip() else ""
+        except ConfigError as e:
+            if "not valid YAML" not in str(e):
+                raise
             value = raw
         node = out
         parts = key.strip().split(".")
