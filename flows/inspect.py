@@ -26,7 +26,10 @@ def list_artifacts(store: ArtifactStore, run_id: str | None = None) -> list[dict
                 if (digest in seen and not run_id) or not store.has_blob(digest):
                     continue
                 seen.add(digest)
-                tree = store.get_tree(digest)
+                try:
+                    tree = store.get_tree(digest)
+                except StoreError:                  # a corrupt or forged tree: `show` and `gc` say more
+                    continue
                 size = sum(_size(store, d) for d in tree.parts.values())
                 rows.append({"digest": digest, "stage": stage["name"], "output": name, "type": tree.type_name,
                              "parts": list(tree.parts), "bytes": size, "run_id": rec["run_id"],
@@ -89,16 +92,41 @@ def lineage(store: ArtifactStore, digest: str) -> list[dict]:
 
 
 def export(store: ArtifactStore, digests: list[str], out_dir: Path) -> list[Path]:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
+    """Write each artifact's parts as `<stage>.<output>.<part>` files into out_dir, and nowhere else.
+
+    The names come from tree blobs, which the store validates on read; each path is checked again to lie
+    directly in out_dir (a symlink placed there cannot redirect a write). ConfigError when out_dir is a
+    file or cannot be created.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ConfigError(f"export --to {out_dir}: that is an existing file, expected a folder (it is created "
+                          "when missing); give a folder path, e.g. --to out/")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"export --to {out_dir}: the folder cannot be created ({e.strerror}: "
+                          f"{e.filename or out_dir}); give a folder you can write to") from None
+    base = out_dir.resolve()
+    plan = []
     for digest in digests:
         tree = store.get_tree(digest)
         meta = tree.meta
         prefix = f"{meta.get('stage', 'artifact')}.{meta.get('output', tree.type_name)}"
         for name, d in tree.parts.items():
             path = out_dir / f"{prefix}.{name}"
+            if path.resolve().parent != base:
+                raise StoreError(f"export: artifact {digest[:19]} would write {path.resolve()}, outside {base}; "
+                                 "nothing was written for it, check the store with `twinframe artifacts show`")
+            plan.append((path, d))
+    written = []
+    for path, d in plan:
+        try:
             path.write_bytes(store.get_blob(d))
-            written.append(path)
+        except OSError as e:
+            raise ConfigError(f"export: cannot write {path} ({e.strerror}); give a folder you can write to "
+                              "with --to") from None
+        written.append(path)
     return written
 
 

@@ -8,10 +8,13 @@ real name; the index entry is written only after every blob it names is in place
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import hashlib
 import json
 import os
+import re
+import sqlite3
 import tempfile
 import time
 from dataclasses import dataclass
@@ -26,6 +29,10 @@ from twinframe.core.errors import StoreError
 
 TREE_KIND = "twinframe.tree/1"
 ALLOWED_SUFFIXES = (".json", ".png", ".npz", ".ply")
+# What a name read back from the store may look like: a store is data, and data may have been tampered with.
+_DIGEST = re.compile(r"sha256:[0-9a-f]{64}")
+_PART_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}")
+_META_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]{0,63}")
 
 
 def sha256(data: bytes) -> str:
@@ -50,15 +57,21 @@ class ArtifactStore:
         self.objects = self.root / "objects"
         self.runs = self.root / "runs"
         self.locks = self.root / "locks"
-        for d in (self.objects, self.runs, self.locks):
-            d.mkdir(parents=True, exist_ok=True)
-        # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad.
-        self.index = diskcache.Cache(str(self.root / "index"), eviction_policy="none",
-                                     size_limit=2**62, cull_limit=0)
+        try:
+            for d in (self.objects, self.runs, self.locks):
+                d.mkdir(parents=True, exist_ok=True)
+            for d in (self.objects, self.runs, self.locks):
+                if not os.access(d, os.W_OK | os.X_OK):
+                    raise PermissionError(errno.EACCES, "Permission denied", str(d))
+            # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad.
+            self.index = diskcache.Cache(str(self.root / "index"), eviction_policy="none",
+                                         size_limit=2**62, cull_limit=0)
+        except (OSError, sqlite3.Error) as e:
+            raise _unwritable(self.root, e) from None
 
     # ------------------------------------------------------------------ blobs
     def blob_path(self, digest: str) -> Path:
-        hexd = _hex(digest)
+        hexd = _hex(_checked_digest(digest))
         return self.objects / hexd[:2] / hexd[2:]
 
     def put_blob(self, data: bytes) -> str:
@@ -66,17 +79,21 @@ class ArtifactStore:
         path = self.blob_path(digest)
         if path.exists():
             return digest
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
+        tmp = None
         try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-")
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, path)          # atomic: readers see the whole blob or none
-        except BaseException:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
+        except BaseException as e:
+            if tmp is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+            if isinstance(e, OSError):     # full disk, read-only or foreign-owned store: say which, keep nothing half
+                raise _unwritable(self.root, e, len(data)) from None
             raise
         return digest
 
@@ -117,11 +134,11 @@ class ArtifactStore:
         data = self.get_blob(digest)
         try:
             tree = json.loads(data)
-            assert tree.get("kind") == TREE_KIND
+            assert isinstance(tree, dict) and tree.get("kind") == TREE_KIND
         except (ValueError, AssertionError):
             raise StoreError(f"{digest[:19]} is a blob, not an artifact; show it with "
                              "`twinframe artifacts show` on the artifact that holds it") from None
-        return Tree(digest, tree["type"], tree["parts"], tree.get("meta", {}))
+        return Tree(digest, *_checked_tree(digest, tree))
 
     def get_parts(self, digest: str) -> dict[str, bytes]:
         tree = self.get_tree(digest)
@@ -184,10 +201,17 @@ class ArtifactStore:
     # ------------------------------------------------------------------ run records
     def save_run(self, record: dict) -> Path:
         path = self.runs / f"{record['run_id']}.json"
-        fd, tmp = tempfile.mkstemp(dir=self.runs, prefix=".tmp-")
-        with os.fdopen(fd, "w") as f:
-            json.dump(record, f, indent=1, sort_keys=True)
-        os.replace(tmp, path)
+        tmp = None
+        try:
+            fd, tmp = tempfile.mkstemp(dir=self.runs, prefix=".tmp-")
+            with os.fdopen(fd, "w") as f:
+                json.dump(record, f, indent=1, sort_keys=True)
+            os.replace(tmp, path)
+        except OSError as e:
+            if tmp is not None:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+            raise _unwritable(self.root, e) from None
         return path
 
     def iter_runs(self) -> list[dict]:
@@ -203,3 +227,49 @@ class ArtifactStore:
 
 def _hex(digest: str) -> str:
     return digest.split(":", 1)[-1]
+
+
+def _checked_digest(digest) -> str:
+    if not isinstance(digest, str) or not _DIGEST.fullmatch(digest):
+        raise StoreError(f"the store names a blob {str(digest)[:80]!r}, expected sha256: and 64 hex digits; the "
+                         "store was edited by hand or damaged, so check it with `twinframe artifacts gc --dry-run` "
+                         "and re-run the stage that made it")
+    return digest
+
+
+def _checked_tree(digest: str, tree: dict) -> tuple[str, dict[str, str], dict]:
+    """(type, parts, meta) of a tree blob, refusing names that could leave a folder when exported."""
+    parts, meta, type_name = tree.get("parts"), tree.get("meta", {}), tree.get("type")
+    bad = None
+    if not isinstance(type_name, str) or not _META_NAME.fullmatch(type_name):
+        bad = f"type {type_name!r}"
+    elif not isinstance(parts, dict) or not isinstance(meta, dict):
+        bad = "parts or meta that are not mappings"
+    else:
+        for name, d in parts.items():
+            if not _PART_NAME.fullmatch(name) or ".." in name or not name.endswith(ALLOWED_SUFFIXES):
+                bad = f"part name {name!r}"
+                break
+            _checked_digest(d)
+        for k in ("stage", "output"):
+            if bad is None and k in meta and not (isinstance(meta[k], str) and _META_NAME.fullmatch(meta[k])):
+                bad = f"{k} name {meta[k]!r}"
+    if bad:
+        raise StoreError(f"artifact {digest[:19]} holds {bad[:120]}, expected a plain name (letters, digits, _ - "
+                         f"and a suffix {', '.join(ALLOWED_SUFFIXES)} for parts); its tree was not written by "
+                         "twinframe, so remove it with `twinframe artifacts gc` or re-run the stage that made it")
+    return type_name, parts, meta
+
+
+def _unwritable(root: Path, e: OSError, n_bytes: int | None = None) -> StoreError:
+    what = f"writing {n_bytes} bytes to the store" if n_bytes is not None else "opening the store"
+    if e.errno == errno.ENOSPC or e.errno == errno.EDQUOT:
+        return StoreError(f"{what} at {root} failed: the disk is full (no space left on device); nothing was "
+                          "half-written and the index is unchanged; free some space (`twinframe artifacts gc` "
+                          "removes unused blobs) or point --store at another disk, then run again")
+    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return StoreError(f"{what} at {root} failed: the store is not writable ({e.strerror}: "
+                          f"{e.filename or root}); runs need a writable store, so fix its permissions or give "
+                          "another folder with --store or TWINFRAME_STORE")
+    return StoreError(f"{what} at {root} failed: {e.strerror or e}; check the folder and the disk, "
+                      "or give another folder with --store")
