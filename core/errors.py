@@ -27,3 +27,8 @@ class SafetyError(PipelineError):
 
 class StoreError(PipelineError):
     """The artifact store holds a missing or corrupt blob, or cannot be written."""
+
+
+class InputNotice(UserWarning):
+    """Not an error: something about an input that the user should read (issued with warnings.warn while
+    inputs are read; the run shows it as a note and keeps it in its record)."""

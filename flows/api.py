@@ -8,7 +8,7 @@ from typing import Callable, Optional
 
 from pydantic import BaseModel
 
-from twinframe.core.errors import ConfigError, TwinframeError
+from twinframe.core.errors import ConfigError, StoreError, TwinframeError
 from twinframe.flows.engine.runner import FlowDef, Run, StageReport
 from twinframe.flows.engine.store import ArtifactStore
 from twinframe.flows.pipelines import config as config_mod
@@ -54,6 +54,8 @@ def open_store(cfg: Optional[BaseModel] = None, override: Optional[Path] = None)
         or Path(os.environ.get("TWINFRAME_STORE", "artifacts"))
     try:
         return ArtifactStore(Path(root))
+    except StoreError as e:          # a read-only folder, a file, a full disk: the --store given cannot serve
+        raise ConfigError(str(e)) from None
     except OSError as e:
         raise ConfigError(f"store root {root} cannot be used: {e.strerror}; pick another with --store "
                           "or store.root") from None
@@ -75,6 +77,8 @@ class RunResult:
         out = {"flow": self.run.flow.name, "run_id": self.run.run_id, "store": str(self.run.store.root),
                "stages": [r.as_json() for r in self.run.reports]}
         out.update(self.summary)
+        if self.run.notes:
+            out["notes"] = list(self.run.notes)
         if self.error is not None:
             out["error"] = {"type": type(self.error).__name__, "message": str(self.error)}
         return out
@@ -89,6 +93,8 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
     run = Run(loaded.flow, loaded.cfg, store, config_id=loaded.config_id, from_stage=from_stage,
               to_stage=to_stage, progress=progress)
     run.ingest()                     # input files are read and checked before any stage or Prefect starts
+    for note in run.notes:
+        notice(note)
     run.check_inputs()
     error = None
     try:

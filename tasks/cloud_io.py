@@ -1,4 +1,5 @@
-"""Read a user's point cloud (PLY, PCD, XYZ, NPY; metres) into a PointCloud, dropping non-finite points."""
+"""Read a user's point cloud (PLY, PCD, XYZ, NPY; metres or millimetres) into a PointCloud in metres,
+dropping non-finite points."""
 from __future__ import annotations
 
 import pathlib
@@ -12,10 +13,13 @@ from twinframe.core.lazy import lazy_import
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 SUFFIXES = (".ply", ".pcd", ".xyz", ".xyzn", ".xyzrgb", ".txt", ".npy")
+UNIT_SCALE_M = {"m": 1.0, "mm": 1e-3}
 
 
-def load_point_cloud(path: pathlib.Path) -> tuple[PointCloud, int]:
+def load_point_cloud(path: pathlib.Path, units: str = "m") -> tuple[PointCloud, int]:
     """Read `path` and return (cloud, n_dropped) where n_dropped counts points with NaN or infinite xyz.
+
+    units: the file's length unit, "m" or "mm"; the cloud returned is in metres either way.
 
     PLY (ASCII or binary, either byte order) and PCD (through Open3D) keep their normals and colours; XYZ-style
     text has one point per line (x y z, then optionally nx ny nz and/or r g b); NPY holds an (N, 3),
@@ -24,6 +28,8 @@ def load_point_cloud(path: pathlib.Path) -> tuple[PointCloud, int]:
     empty file, or one without a single finite point.
     """
     path = pathlib.Path(path)
+    if units not in UNIT_SCALE_M:
+        raise ConfigError(f"real_object.units is {units!r}, expected one of {', '.join(UNIT_SCALE_M)}")
     if not path.is_file():
         raise ConfigError(f"point cloud file {str(path)!r} does not exist or is not a file; "
                           f"give the path of a PLY, PCD, XYZ or NPY file in metres")
@@ -53,7 +59,7 @@ def load_point_cloud(path: pathlib.Path) -> tuple[PointCloud, int]:
     if not finite.any():
         raise ConfigError(f"point cloud {path.name!r} holds {len(points)} points and none has finite "
                           f"coordinates; expected x, y, z in metres")
-    cloud = PointCloud(points[finite].astype(np.float64),
+    cloud = PointCloud(points[finite].astype(np.float64) * UNIT_SCALE_M[units],
                        None if normals is None else _clean_normals(normals[finite]),
                        None if colors is None else colors[finite])
     return cloud, n_dropped

@@ -8,13 +8,14 @@ from __future__ import annotations
 import secrets
 import time
 import traceback
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
 
 from pydantic import BaseModel
 
-from twinframe.core.errors import ConfigError, PipelineError, TwinframeError
+from twinframe.core.errors import ConfigError, InputNotice, PipelineError, TwinframeError
 from twinframe.flows.engine.stage import KeyParts, Stage, StageFailed, explain_change, flat_settings
 from twinframe.flows.engine.store import ArtifactStore
 
@@ -31,6 +32,7 @@ class StageReport:
     key: Optional[str] = None
     reason: str = ""
     key_parts: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)   # what numeric libraries warned while it ran (record only)
 
     def as_json(self) -> dict:
         return {"name": self.name, "status": self.status, "seconds": round(self.seconds, 4),
@@ -77,6 +79,7 @@ class Run:
         self._loaded: dict[str, Any] = {}
         self._backends: dict[str, Any] = {}
         self.reports: list[StageReport] = []
+        self.notes: list[str] = []                  # InputNotice messages from reading the inputs
         self.run_id = time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
         self.started = time.time()
         self._previous = _previous_key_parts(store, config_id)
@@ -87,7 +90,10 @@ class Run:
                 if s.when is None or _get_path(self.cfg, s.when) is not None]
 
     def ingest(self) -> None:
-        self.digests.update(self.flow.ingest(self.cfg, self.store))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            self.digests.update(self.flow.ingest(self.cfg, self.store))
+        self.notes += [str(w.message) for w in caught if issubclass(w.category, InputNotice)]
 
     def check_inputs(self) -> None:
         """Every input file a selected stage needs is given (ConfigError before anything runs)."""
@@ -121,6 +127,7 @@ class Run:
     # ------------------------------------------------------------------ execution
     def execute_stage(self, stage: Stage) -> StageReport:
         t0 = time.perf_counter()
+        caught: list = []
         report = StageReport(stage.name, "running")
         self.progress(report, False)
         try:
@@ -137,7 +144,11 @@ class Run:
                         report.status, report.reason = "cached", "computed meanwhile by another run"
                     else:
                         report.reason = self._why(stage, parts)
-                        outputs = self._compute(stage, parts, key)
+                        # numpy's RuntimeWarnings (an all-NaN slice of a noise image) are kept in the run
+                        # record, not printed over the display: a stage reports trouble by raising
+                        with warnings.catch_warnings(record=True) as caught:
+                            warnings.simplefilter("always")
+                            outputs = self._compute(stage, parts, key)
                         report.status = "ran"
             report.outputs = outputs
             for name, digest in outputs.items():
@@ -151,6 +162,7 @@ class Run:
             raise PipelineError(f"{stage.name} failed unexpectedly: {type(e).__name__}: {e} "
                                 "(run again with --debug for the traceback, and please report it)") from e
         finally:
+            report.warnings = _warning_lines(caught)
             report.seconds = time.perf_counter() - t0
             self.reports.append(report)
             self.progress(report, True)
@@ -257,10 +269,20 @@ class Run:
         rec = {"run_id": self.run_id, "flow": self.flow.name, "config": self.config_id,
                "started": self.started, "finished": time.time(), "status": status, "error": error,
                "inputs": {k: v for k, v in self.digests.items() if k.startswith("input.")},
-               "stages": [{**r.as_json(), "key": r.key, "key_parts": r.key_parts} for r in self.reports],
-               "summary": summary or {}}
+               "stages": [{**r.as_json(), "key": r.key, "key_parts": r.key_parts,
+                           **({"warnings": r.warnings} if r.warnings else {})} for r in self.reports],
+               "summary": summary or {}, **({"notes": self.notes} if self.notes else {})}
         self.store.save_run(rec)
         return rec
+
+
+def _warning_lines(caught: list, limit: int = 20) -> list[str]:
+    lines = []
+    for w in caught:
+        line = f"{w.category.__name__}: {w.message} ({Path(w.filename).name}:{w.lineno})"
+        if line not in lines:
+            lines.append(line)
+    return lines[:limit]
 
 
 def _previous_key_parts(store: ArtifactStore, config_id: str) -> dict[str, dict]:

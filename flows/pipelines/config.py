@@ -37,7 +37,8 @@ class PrefectConfig(BaseModel):
 class RealObject(BaseModel):
     model_config = FROZEN
     point_cloud: Path
-    sensor_pose: Optional[list[list[float]]] = None   # (4, 4) camera2world; None: cloud is in the sensor frame
+    units: Literal["m", "mm"] = "m"                   # of the file's coordinates; mm is scaled to metres on reading
+    sensor_pose: Optional[list[list[float]]] = None   # (4, 4) camera2world in metres; None: cloud is in the sensor frame
 
     @field_validator("sensor_pose")
     @classmethod

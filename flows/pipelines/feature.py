@@ -151,8 +151,14 @@ def _feature_ingest(cfg, store: ArtifactStore) -> dict[str, str]:
     """The real object's capture, read once per run and stored as a PointCloud artifact."""
     if cfg.real_object is None:
         return {}
+    import warnings
+
+    from twinframe.core.errors import InputNotice
     from twinframe.tasks.cloud_io import load_point_cloud
-    cloud, _dropped = load_point_cloud(cfg.real_object.point_cloud)
+    cloud, dropped = load_point_cloud(cfg.real_object.point_cloud, cfg.real_object.units)
+    if dropped:
+        warnings.warn(InputNotice(f"{cfg.real_object.point_cloud.name}: dropped {dropped} of "
+                                  f"{dropped + len(cloud.points)} points with NaN or infinite coordinates"))
     return {"input.cloud": store.put_artifact(cloud, meta={"stage": "input", "output": "cloud"})}
 
 
@@ -177,6 +183,6 @@ FEATURE = FlowDef(
     ingest=_feature_ingest,
     summarize=_feature_summary,
     extra_fields={"real_object": (Optional[RealObject], None), "arm": (Optional[arm_config_model()], None)},
-    input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres)"},
+    input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres, or set real_object.units: mm)"},
 )
 

@@ -31,8 +31,16 @@ class PreparedCloud:
     n_outliers: int
 
 
-def check_cloud(points: np.ndarray, min_points: int, flat_tolerance_m: float) -> np.ndarray:
-    """The finite rows of points (N, 3); PipelineError when too few remain or they lie on a line or plane."""
+# A cloud this many times the twin's size is the twin's size in millimetres read as metres: the commonest
+# units mistake. The band allows for the real object being up to 3x larger or smaller than the twin.
+MM_RATIO_BAND = (1000.0 / 3.0, 1000.0 * 3.0)
+MAX_NOISE_VARIATION = 0.18     # median local surface variation above this: points fill a volume, no surface
+
+
+def check_cloud(points: np.ndarray, min_points: int, flat_tolerance_m: float,
+                twin_size_m: float | None = None) -> np.ndarray:
+    """The finite rows of points (N, 3); PipelineError when too few remain, they lie on a line or plane, or
+    the cloud is about 1000 times the twin's size twin_size_m (its bounding-box diagonal): millimetres."""
     pts = np.asarray(points, np.float64).reshape(-1, 3)
     finite = np.isfinite(pts).all(axis=1)
     pts = pts[finite]
@@ -43,11 +51,32 @@ def check_cloud(points: np.ndarray, min_points: int, flat_tolerance_m: float) ->
     if spread[2] < 1e-4:
         raise PipelineError(f"register: the real cloud has no extent (largest spread {spread[2]:.2e} m); "
                             f"expected an object of a few centimetres at least")
+    _check_units(pts, twin_size_m)
     if spread[0] < flat_tolerance_m:
         raise PipelineError(f"register: the real cloud is flat (thickness {spread[0] * 1000:.3f} mm < "
                             f"{flat_tolerance_m * 1000:.3f} mm); a plane cannot fix the object's pose, "
                             f"capture the object itself rather than its support")
     return finite
+
+
+def twin_size(vertices: np.ndarray) -> float:
+    """Bounding-box diagonal (m) of the twin's vertices (N, 3)."""
+    v = np.asarray(vertices, np.float64).reshape(-1, 3)
+    return float(np.linalg.norm(np.ptp(v, axis=0))) if len(v) else 0.0
+
+
+def _check_units(pts: np.ndarray, twin_size_m: float | None) -> None:
+    size = float(np.linalg.norm(np.percentile(pts, 99, axis=0) - np.percentile(pts, 1, axis=0)))
+    if twin_size_m:
+        ratio = size / twin_size_m
+        if MM_RATIO_BAND[0] <= ratio <= MM_RATIO_BAND[1]:
+            raise PipelineError(f"register: the real cloud spans {size:.1f} m, {ratio:.0f} times the twin's "
+                                f"{twin_size_m:.2f} m; this looks like millimetres: set real_object.units: mm "
+                                "in the config (or convert the file to metres)")
+    elif size > 50.0 and size / 1000.0 < 3.0:
+        raise PipelineError(f"register: the real cloud spans {size:.1f} m, far more than an object on a table; "
+                            "this looks like millimetres: set real_object.units: mm in the config (or convert "
+                            "the file to metres)")
 
 
 def prepare_cloud(points: np.ndarray, voxel_m: float, min_points: int) -> PreparedCloud:
@@ -63,9 +92,17 @@ def prepare_cloud(points: np.ndarray, voxel_m: float, min_points: int) -> Prepar
     work = np.asarray(down.points)
     work = work[_main_clusters(work, 3.0 * voxel_m)]
     if len(work) < min(min_points, 50):
-        raise PipelineError(f"register: only {len(work)} points are left after removing outliers at voxel "
-                            f"{voxel_m * 1000:.1f} mm (from {len(pts)}); the capture is too sparse or mostly clutter, "
-                            f"try a smaller voxel_size_m")
+        raise PipelineError(f"register: no object was found in the real cloud: only {len(work)} of its {len(pts)} "
+                            f"points are left after removing isolated points at voxel {voxel_m * 1000:.1f} mm "
+                            "(a capture of an object keeps most of them; noise or scattered clutter keeps none); "
+                            "check that the file holds the capture, in metres (else set real_object.units), or "
+                            "try a larger voxel_size_m if the capture is sparse")
+    variation = _surface_variation(work)
+    if variation > MAX_NOISE_VARIATION:
+        raise PipelineError(f"register: no object was found in the real cloud: its points fill a volume instead "
+                            f"of lying on surfaces (median local surface variation {variation:.2f} > "
+                            f"{MAX_NOISE_VARIATION:.2f}; a depth capture gives under 0.12), as random noise does; "
+                            "check that the file holds a depth capture of the object")
     down = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(work))
     down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4.0 * voxel_m, max_nn=24))
     down.orient_normals_towards_camera_location(np.zeros(3))
@@ -86,10 +123,24 @@ def downsample(points: np.ndarray, normals: np.ndarray, voxel_m: float) -> tuple
 
 def _main_clusters(points: np.ndarray, eps_m: float, keep_fraction: float = 0.05) -> np.ndarray:
     """(N,) bool: points of connected clusters (link distance eps_m) holding at least keep_fraction of all."""
-    pairs = cKDTree(points).query_pairs(eps_m, output_type="ndarray")
     n = len(points)
+    if n == 0:
+        return np.zeros(0, bool)
+    pairs = cKDTree(points).query_pairs(eps_m, output_type="ndarray")
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = connected_components(graph, directed=False)
     counts = np.bincount(label)
     big = counts >= max(keep_fraction * n, min(20, counts.max()))
     return big[label]
+
+
+def _surface_variation(points: np.ndarray, k: int = 16) -> float:
+    """Median over points (N, 3) of lambda_min / sum(lambda) of their k-neighbourhood's covariance: about 0
+    on a surface, 1/3 for points spread evenly through a volume."""
+    k = min(k, len(points))
+    if k < 4:
+        return 0.0
+    _, idx = cKDTree(points).query(points, k=k)
+    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb))
+    return float(np.median(ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-30)))

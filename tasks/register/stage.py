@@ -22,7 +22,7 @@ from twinframe.core.geometry import frame_from_axes
 from twinframe.tasks.register.affine import similar
 from twinframe.tasks.register.align import Side, agreement, camera_weights, query
 from twinframe.tasks.register.default import align_default, local_radius
-from twinframe.tasks.register.prep import PreparedCloud, check_cloud, prepare_cloud
+from twinframe.tasks.register.prep import PreparedCloud, check_cloud, prepare_cloud, twin_size
 from twinframe.tasks.register.twin import TwinSample, sample_twin, with_feature_region
 from twinframe.tasks.register.twin_frame import complete_feature
 
@@ -102,7 +102,7 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     sensor2cloud = np.eye(4) if cfg.sensor2cloud is None else np.asarray(cfg.sensor2cloud, np.float64)
     cloud2sensor = np.linalg.inv(sensor2cloud)
     pts = np.asarray(cloud.points, np.float64)
-    finite = check_cloud(pts, cfg.min_points, cfg.flat_tolerance_m)
+    finite = check_cloud(pts, cfg.min_points, cfg.flat_tolerance_m, twin_size(twin.mesh.vertices))
     pts_s = pts[finite] @ cloud2sensor[:3, :3].T + cloud2sensor[:3, 3]
     diag: list[dict[str, Any]] = []
     prepared = prepare_cloud(pts_s, cfg.voxel_size_m, cfg.min_points)
