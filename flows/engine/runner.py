@@ -16,6 +16,7 @@ from typing import Any, Callable, Optional
 from pydantic import BaseModel
 
 from twinframe.core.errors import ConfigError, InputNotice, PipelineError, TwinframeError
+from twinframe.flows.engine.numeric import fixed_numeric_threads
 from twinframe.flows.engine.stage import KeyParts, Stage, StageFailed, explain_change, flat_settings
 from twinframe.flows.engine.store import ArtifactStore
 
@@ -182,7 +183,8 @@ class Run:
         stage_cfg = getattr(self.cfg.stages, stage.name) if stage.config else None
         backend = self._backend(stage.slot) if stage.slot else None
         try:
-            produced = stage.run(inputs=inputs, cfg=stage_cfg, backend=backend, run_cfg=self.cfg)
+            with fixed_numeric_threads():          # equal inputs give equal bytes, whatever the thread settings
+                produced = stage.run(inputs=inputs, cfg=stage_cfg, backend=backend, run_cfg=self.cfg)
         except StageFailed as failed:              # keep what it has (e.g. what reached the arm), unindexed
             for name, artifact in failed.outputs.items():
                 self.digests[f"{stage.name}.{name}"] = self.store.put_artifact(
