@@ -49,6 +49,10 @@ def plan_to_point(target_base: np.ndarray, model: ArmModel, cfg: MotionConfig = 
 
 def _plan(origin: np.ndarray, z: np.ndarray, x_axis: Optional[np.ndarray], source: str,
           model: ArmModel, cfg: MotionConfig) -> JointPlan:
+    if not (np.isfinite(origin).all() and np.isfinite(z).all() and (x_axis is None or np.isfinite(x_axis).all())):
+        raise SafetyError(f"plan: the {source} target is not finite (origin {fmt_vector(origin)} m, direction "
+                          f"{fmt_vector(z)}); nothing was sent. Check the {source} that produced it "
+                          f"(`twinframe artifacts show latest/{'frame.frame' if source == 'frame' else 'centroid.target'}`).")
     home_name = cfg.home_pose or model.home_pose
     home = quantize_servo(model.pose_servo_deg(home_name))
     gripper = model.gripper.pointing_deg if cfg.gripper_deg is None else cfg.gripper_deg

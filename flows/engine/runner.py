@@ -81,6 +81,7 @@ class Run:
         self._backends: dict[str, Any] = {}
         self.reports: list[StageReport] = []
         self.notes: list[str] = []                  # InputNotice messages from reading the inputs
+        self._dropped: dict[str, tuple[str, str]] = {}  # key -> (output digest, "corrupt" | "missing") found on a hit
         self.run_id = time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
         self.started = time.time()
         self._previous = _previous_key_parts(store, config_id)
@@ -173,9 +174,11 @@ class Run:
         manifest = self.store.lookup(key)
         if manifest is None:
             return None
-        if all(self.store.verify_artifact(d) for d in manifest["outputs"].values()):
+        problems = {d: self.store.artifact_problem(d) for d in manifest["outputs"].values()}
+        if not any(problems.values()):
             return dict(manifest["outputs"])
         self.store.forget(key)          # a blob went bad: recompute, never return it
+        self._dropped[key] = next((d, p) for d, p in problems.items() if p)
         return None
 
     def _compute(self, stage: Stage, parts: KeyParts, key: str) -> dict[str, str]:
@@ -239,6 +242,11 @@ class Run:
             return "forced (--from)"
         if not stage.cached:
             return "never cached"
+        dropped = self._dropped.get(parts.key())
+        if dropped:
+            digest, problem = dropped
+            return (f"output {digest[7:19]} found corrupt in the store (moved aside)" if problem == "corrupt"
+                    else f"output {digest[7:19]} missing from the store (removed by gc or by hand)")
         old = self._previous.get(stage.name)
         return explain_change(old, parts) if old else "first run"
 

@@ -154,19 +154,26 @@ class ArtifactStore:
 
     def verify_artifact(self, digest: str) -> bool:
         """True when the tree and every part are present and hash right; bad blobs are quarantined."""
+        return not self.artifact_problem(digest)
+
+    def artifact_problem(self, digest: str) -> str:
+        """"" when the artifact's tree and parts are present and hash right, else "corrupt" (a blob hashes
+        wrong; it is quarantined) or "missing" (a blob is gone, e.g. removed by gc)."""
         try:
             tree = self.get_tree(digest)
             for d in tree.parts.values():
                 self.get_blob(d)
-            return True
+            return ""
         except StoreError:
+            problem = "missing"
             for d in self._tree_blobs_quiet(digest):
                 if self.has_blob(d):
                     try:
                         self.get_blob(d)
                     except StoreError:
                         self.quarantine(d)
-            return False
+                        problem = "corrupt"
+            return problem
 
     def _tree_blobs_quiet(self, digest: str) -> list[str]:
         try:

@@ -17,7 +17,7 @@ import numpy as np
 from twinframe.hardware.arm.model import ArmModel
 from twinframe.hardware.arm.servo import servo_to_joint
 
-OK, BAD_DIRECTION, DIRECTION_OFF_PLANE, TOO_FAR, TOO_CLOSE, JOINT_LIMIT = range(6)
+OK, BAD_DIRECTION, DIRECTION_OFF_PLANE, TOO_FAR, TOO_CLOSE, JOINT_LIMIT, NOT_FINITE = range(7)
 BRANCH_NAMES = ("front/elbow_down", "front/elbow_up", "back/elbow_down", "back/elbow_up")
 _CHUNK = 1 << 16
 _EPS = 1e-12
@@ -50,6 +50,8 @@ class IKResult:
         code = int(self.reason_code[index])
         if code == OK:
             return ""
+        if code == NOT_FINITE:
+            return "the target is not finite: its position or tool direction holds NaN or an infinite value"
         if code == BAD_DIRECTION:
             return "the wanted tool direction has zero length"
         if code == DIRECTION_OFF_PLANE:
@@ -99,8 +101,9 @@ def ik(model: ArmModel, target_pos: np.ndarray, tool_dir: np.ndarray, q_current:
         q_current = servo_to_joint(model, model.pose_servo_deg())
     qc = np.broadcast_to(np.asarray(q_current, np.float64), shape + (5,)).reshape(-1, 5)
     tx = None if tool_x is None else np.broadcast_to(np.asarray(tool_x, np.float64), shape + (3,)).reshape(-1, 3)
-    parts = [_ik_flat(model, p[i:i + _CHUNK], d[i:i + _CHUNK], qc[i:i + _CHUNK],
-                      None if tx is None else tx[i:i + _CHUNK]) for i in range(0, max(len(p), 1), _CHUNK)]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):   # non-finite targets get NOT_FINITE
+        parts = [_ik_flat(model, p[i:i + _CHUNK], d[i:i + _CHUNK], qc[i:i + _CHUNK],
+                          None if tx is None else tx[i:i + _CHUNK]) for i in range(0, max(len(p), 1), _CHUNK)]
     out = {k: np.concatenate([pt[k] for pt in parts]) for k in parts[0]}
     L = model.links
     return IKResult(
@@ -190,6 +193,7 @@ def _ik_flat(model: ArmModel, p: np.ndarray, d: np.ndarray, qc: np.ndarray, tx: 
     dx, dy, d_z = d[:, 0], d[:, 1], d[:, 2]
     dn = np.sqrt(dx * dx + dy * dy + d_z * d_z)
     code[dn < _EPS] = BAD_DIRECTION
+    code[~(np.isfinite(p).all(axis=1) & np.isfinite(d).all(axis=1))] = NOT_FINITE   # not an IK failure: a bad input
     px, py, pz = p[:, 0], p[:, 1], p[:, 2]
     rxy = np.hypot(px, py)
     on_axis = rxy < 1e-9

@@ -176,3 +176,30 @@ def test_gc_and_ls_skip_nothing_good_when_a_tree_is_forged(store, tmp_path):
     assert [r["digest"] for r in rows] == [good]
     json.dumps(inspect.gc(store, dry_run=True))
     assert Path(store.blob_path(good)).exists()
+
+
+def _toy_run(store, tmp_path, monkeypatch):
+    from tests.flows.test_engine import load_toy, run_toy
+    monkeypatch.setenv("TOY_COUNT_FILE", str(tmp_path / "count.txt"))
+    return load_toy, run_toy
+
+
+def test_a_rerun_over_a_corrupt_blob_says_found_corrupt(store, tmp_path, monkeypatch):
+    load_toy, run_toy = _toy_run(store, tmp_path, monkeypatch)
+    cfg = load_toy(c={"add": 5})
+    _, run = run_toy(store, cfg)
+    digest = run.reports[2].outputs["num"]
+    store.blob_path(next(iter(store.get_tree(digest).parts.values()))).write_bytes(b'{"value": 999}\n')
+    statuses, run2 = run_toy(store, cfg)
+    assert statuses["c"] == "ran"
+    assert run2.reports[2].reason == f"output {digest[7:19]} found corrupt in the store (moved aside)"
+
+
+def test_a_rerun_over_a_removed_blob_says_missing(store, tmp_path, monkeypatch):
+    load_toy, run_toy = _toy_run(store, tmp_path, monkeypatch)
+    cfg = load_toy(c={"add": 5})
+    _, run = run_toy(store, cfg)
+    digest = run.reports[2].outputs["num"]
+    store.blob_path(next(iter(store.get_tree(digest).parts.values()))).unlink()
+    _, run2 = run_toy(store, cfg)
+    assert run2.reports[2].reason == f"output {digest[7:19]} missing from the store (removed by gc or by hand)"
