@@ -72,6 +72,7 @@ class RunResult:
     run: Run
     summary: dict
     error: Optional[TwinframeError] = None
+    prefect_lost: bool = False        # the Prefect server stopped answering during the run
 
     def as_json(self) -> dict:
         out = {"flow": self.run.flow.name, "run_id": self.run.run_id, "store": str(self.run.store.root),
@@ -96,13 +97,21 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
     for note in run.notes:
         notice(note)
     run.check_inputs()
-    error = None
+    error, prefect_lost = None, False
     try:
         if use_prefect:
             from twinframe.flows.engine import prefect_env
-            prefect_env.configure(loaded.cfg.prefect.mode, loaded.cfg.prefect.port, store.root / "logs", notice)
+            where = prefect_env.configure(loaded.cfg.prefect.mode, loaded.cfg.prefect.port, store.root / "logs",
+                                          notice)
             from twinframe.flows.engine.prefect_flows import run_flow
-            run_flow(run, name=Path(loaded.config_id).stem)
+            try:
+                run_flow(run, name=Path(loaded.config_id).stem)
+            except TwinframeError:
+                raise
+            except Exception as e:              # Prefect itself failed, most often its server went away
+                prefect_lost = _without_prefect(run, e, where, notice)
+            else:
+                prefect_lost = _server_gone(run, where, notice)
         else:
             for stage in run.selected():
                 run.execute_stage(stage)
@@ -110,7 +119,7 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
         error = e
     summary = loaded.flow.summarize(loaded.cfg, _getter(run))
     run.record("failed" if error else "ok", str(error) if error else "", summary)
-    return RunResult(run, summary, error)
+    return RunResult(run, summary, error, prefect_lost)
 
 
 def status(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage: Optional[str] = None,
@@ -119,6 +128,44 @@ def status(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage:
     store = store or open_store(loaded.cfg)
     return Run(loaded.flow, loaded.cfg, store, config_id=loaded.config_id, from_stage=from_stage,
                to_stage=to_stage).status()
+
+
+def _without_prefect(run: Run, e: Exception, where: str, notice: Callable[[str], None]) -> bool:
+    """Finish a run whose Prefect flow failed around its stages: the stages not yet done run without
+    Prefect and the run's record is kept in the store; only a stage's own error fails the run. True when
+    the Prefect server no longer answers."""
+    from twinframe.flows.engine import prefect_env
+
+    url = os.environ.get("PREFECT_API_URL", "")
+    lost = not url or not prefect_env.api_answers(url)
+    why = f"{type(e).__name__}: {str(e)[:200]}"
+    note = (f"the Prefect server ({where}) stopped answering during the run ({why}); the run went on without it "
+            f"and its record is in the store (`twinframe artifacts ls --run {run.run_id}`); Prefect's UI shows it unfinished. "
+            "Restart the server with `twinframe prefect start`" if lost else
+            f"Prefect failed around the stages ({why}); the run went on without it and its record is in the "
+            "store; run with --debug for Prefect's traceback")
+    run.notes.append(note)
+    notice(note)
+    done = {r.name for r in run.reports if r.status in ("ran", "cached")}
+    for stage in run.selected():
+        if stage.name not in done:
+            run.execute_stage(stage)
+    return lost
+
+
+def _server_gone(run: Run, where: str, notice: Callable[[str], None]) -> bool:
+    """After a flow Prefect did not fail: True (and a note) when its server no longer answers, since
+    Prefect then gives up on recording the run's end without an error."""
+    from twinframe.flows.engine import prefect_env
+
+    url = os.environ.get("PREFECT_API_URL", "")
+    if not url.startswith("http://127.0.0.1:") or prefect_env.api_answers(url):
+        return False
+    note = (f"the Prefect server ({where}) stopped answering during the run; the run finished and its record is "
+            "in the store, but Prefect's UI shows it unfinished. Restart the server with `twinframe prefect start`")
+    run.notes.append(note)
+    notice(note)
+    return True
 
 
 def _getter(run: Run):

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Optional
@@ -50,13 +51,18 @@ def cmd_run(args) -> int:
         print(json.dumps(result.as_json(), indent=1))
     elif not args.quiet:
         _print_summary(result)
+    code = 0
     if result.error is not None:
         if args.debug and result.error.__cause__ is not None:
             from twinframe.flows.engine.runner import format_exception
             print(format_exception(result.error.__cause__), file=sys.stderr)
         print(f"twinframe: {result.error}", file=sys.stderr)
-        return result.error.exit_code
-    return 0
+        code = result.error.exit_code
+    if result.prefect_lost:        # Prefect's exit hooks would retry sending to the dead server for minutes
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 def cmd_status(args) -> int:

@@ -9,7 +9,10 @@ imported, because Prefect reads its settings at import.
 """
 from __future__ import annotations
 
+import json
+import logging
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -17,7 +20,7 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
-from twinframe.core.errors import PipelineError
+from twinframe.core.errors import ConfigError, PipelineError
 
 _QUIET = {
     "PREFECT_SERVER_ANALYTICS_ENABLED": "false",          # nothing leaves the machine
@@ -25,6 +28,9 @@ _QUIET = {
     "PREFECT_CLI_PROMPT": "false",
     "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "false",         # the artifact store caches, not Prefect
     "PREFECT_LOGGING_LOG_PRINTS": "false",
+    # A retry waits 2**n s: five (Prefect's default) hold a run for about a minute per call when the local
+    # server is gone; two still ride out a busy moment of a server on loopback.
+    "PREFECT_CLIENT_MAX_RETRIES": "2",
 }
 
 
@@ -49,21 +55,64 @@ def configure(mode: str = "server", port: int = 4200, log_dir: Path | None = Non
         os.environ["PREFECT_API_URL"] = url
         where = url
     _silence_console(log_dir)
+    # Prefect's API log worker writes "--- Error logging to API ---" to stderr when the server is gone;
+    # the run says so itself, in one sentence (logging's documented switch for production use).
+    logging.raiseExceptions = False
     return where
 
 
 def server_healthy(port: int, timeout_s: float = 0.5) -> bool:
+    """True when a Prefect server answers on 127.0.0.1:port (its /api/health says true)."""
+    return probe_port(port, timeout_s)[0] == "prefect"
+
+
+def probe_port(port: int, timeout_s: float = 0.5) -> tuple[str, str]:
+    """("prefect" | "free" | "other", what was seen) for 127.0.0.1:port. Only Prefect's health answer, the
+    JSON `true`, counts as Prefect; anything else listening there is never talked to as if it were."""
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=timeout_s):
+            pass
+    except ConnectionRefusedError:
+        return "free", "nothing listens there"
+    except OSError as e:
+        return "other", f"connecting failed: {e.strerror or e}"
     try:
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/api/health", timeout=timeout_s) as r:
+            body = r.read(64)
+            if r.status == 200 and json.loads(body or b"null") is True:
+                return "prefect", "a Prefect server"
+            return "other", f"it answered /api/health with HTTP {r.status} and {body[:40]!r}"
+    except urllib.error.HTTPError as e:
+        return "other", f"it answered /api/health with HTTP {e.code}"
+    except (urllib.error.URLError, OSError, ValueError) as e:
+        reason = getattr(e, "reason", e)
+        return "other", f"it does not answer HTTP on /api/health ({reason})"
+
+
+def api_answers(url: str, timeout_s: float = 1.0) -> bool:
+    """True when the Prefect API at url (…/api) answers its health check."""
+    try:
+        with urllib.request.urlopen(url.rstrip("/") + "/health", timeout=timeout_s) as r:
             return r.status == 200
     except (urllib.error.URLError, OSError, ValueError):
         return False
 
 
 def ensure_server(port: int, progress=lambda msg: None, wait_s: float = 90.0) -> None:
-    """Start the local Prefect server in the background unless one already answers on the port."""
-    if server_healthy(port):
+    """Start the local Prefect server in the background unless one already answers on the port.
+
+    ConfigError when another service holds the port: it is never started over or talked to.
+    """
+    kind, seen = probe_port(port)
+    if kind == "other":                 # a busy Prefect server may be slow to answer: ask once more, patiently
+        kind, seen = probe_port(port, 5.0)
+    if kind == "prefect":
         return
+    if kind == "other":
+        raise ConfigError(f"port {port} on 127.0.0.1 is taken by another service, not a Prefect server ({seen}); "
+                          f"twinframe does not talk to it. Choose a free port for the local Prefect server with "
+                          f"--set prefect.port={_free_port_near(port)} (or `prefect: {{port: ...}}` in the config, "
+                          "`twinframe prefect start --port ...`), or use your own server with PREFECT_API_URL")
     home = prefect_home()
     home.mkdir(parents=True, exist_ok=True)
     log = open(home / "server.log", "ab")
@@ -84,6 +133,14 @@ def ensure_server(port: int, progress=lambda msg: None, wait_s: float = 90.0) ->
     raise PipelineError(f"the local Prefect server did not come up on 127.0.0.1:{port} "
                         f"(see {home / 'server.log'}); free the port or set prefect.port, or run "
                         "against your own server with PREFECT_API_URL")
+
+
+def _free_port_near(port: int) -> int:
+    """The first port after `port` that nothing listens on (a suggestion; it may be taken by the time it is used)."""
+    for p in range(port + 1, min(port + 50, 65535)):
+        if probe_port(p, 0.2)[0] == "free":
+            return p
+    return port + 1
 
 
 def stop_server() -> bool:
