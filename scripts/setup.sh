@@ -6,14 +6,24 @@ cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
 VENV=${VENV:-.venv}
 
+# Another apt-get or unattended-upgrades may hold the package lock: wait for it (apt's own
+# DPkg::Lock::Timeout, for the dpkg and the lists locks) instead of failing at once.
+APT_LOCK_TIMEOUT_S=${APT_LOCK_TIMEOUT_S:-600}
+apt_install() {
+  local sudo=$1; shift
+  local opts=(-o "DPkg::Lock::Timeout=$APT_LOCK_TIMEOUT_S")
+  $sudo apt-get "${opts[@]}" update -qq >/dev/null &&
+    $sudo env DEBIAN_FRONTEND=noninteractive apt-get "${opts[@]}" install -y -qq "$@" >/dev/null
+}
+
 # grep without -q: with pipefail, -q exits at the first match and ldconfig's SIGPIPE would read as "missing"
 if ! ldconfig -p 2>/dev/null | grep 'libusb-1.0.so.0' >/dev/null; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    echo "setup: installing libusb-1.0-0 (needed by Open3D)" >&2
-    apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null
+    echo "setup: installing libusb-1.0-0 (needed by Open3D; waits up to ${APT_LOCK_TIMEOUT_S} s for the apt lock)" >&2
+    apt_install "" libusb-1.0-0
   elif command -v sudo >/dev/null && command -v apt-get >/dev/null; then
-    echo "setup: installing libusb-1.0-0 with sudo (needed by Open3D)" >&2
-    sudo apt-get update -qq >/dev/null && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libusb-1.0-0 >/dev/null
+    echo "setup: installing libusb-1.0-0 with sudo (needed by Open3D; waits up to ${APT_LOCK_TIMEOUT_S} s for the apt lock)" >&2
+    apt_install sudo libusb-1.0-0
   else
     echo "setup: Open3D needs libusb-1.0; install it (Debian/Ubuntu: apt-get install libusb-1.0-0, macOS: brew install libusb) and run again" >&2
     exit 1

@@ -53,7 +53,7 @@ class ArtifactStore:
     """One store root shared safely by many processes on one filesystem."""
 
     def __init__(self, root: Path):
-        self.root = Path(root)
+        self.root = Path(root).absolute()      # reported in records and JSON: meaningful from any folder
         self.objects = self.root / "objects"
         self.runs = self.root / "runs"
         self.locks = self.root / "locks"
