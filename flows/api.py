@@ -49,11 +49,12 @@ def load(path: Path | str, overrides: list[str] = (), *, data: Optional[dict] = 
     return Loaded(flow, cfg, config_id, path)
 
 
-def open_store(cfg: Optional[BaseModel] = None, override: Optional[Path] = None) -> ArtifactStore:
+def open_store(cfg: Optional[BaseModel] = None, override: Optional[Path] = None,
+               writable: bool = True) -> ArtifactStore:
     root = override or (cfg.store.root if cfg is not None and cfg.store.root else None) \
         or Path(os.environ.get("TWINFRAME_STORE", "artifacts"))
     try:
-        return ArtifactStore(Path(root))
+        return ArtifactStore(Path(root), writable=writable)
     except StoreError as e:          # a read-only folder, a file, a full disk: the --store given cannot serve
         raise ConfigError(str(e)) from None
     except OSError as e:

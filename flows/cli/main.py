@@ -130,7 +130,7 @@ def cmd_batch(args) -> int:
 def cmd_artifacts(args) -> int:
     from twinframe.flows import api, inspect
 
-    store = api.open_store(None, args.store)
+    store = api.open_store(None, args.store, writable=args.action == "gc")   # reading works on a read-only store
     if args.action == "ls":
         rows = inspect.list_artifacts(store, args.run)
         if args.json:

@@ -52,22 +52,45 @@ class Tree:
 class ArtifactStore:
     """One store root shared safely by many processes on one filesystem."""
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, writable: bool = True):
+        """writable=False opens an existing store for reading only (listing, showing, exporting), which
+        also works on a read-only file system; the index is then opened on first use."""
         self.root = Path(root).absolute()      # reported in records and JSON: meaningful from any folder
         self.objects = self.root / "objects"
         self.runs = self.root / "runs"
         self.locks = self.root / "locks"
+        self._index = None
+        if not writable:
+            if not self.objects.is_dir():
+                raise StoreError(f"no store at {self.root} (it has no objects/ folder); give the store's folder "
+                                 "with --store, or run a config first")
+            return
         try:
             for d in (self.objects, self.runs, self.locks):
                 d.mkdir(parents=True, exist_ok=True)
             for d in (self.objects, self.runs, self.locks):
                 if not os.access(d, os.W_OK | os.X_OK):
-                    raise PermissionError(errno.EACCES, "Permission denied", str(d))
-            # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad.
-            self.index = diskcache.Cache(str(self.root / "index"), eviction_policy="none",
-                                         size_limit=2**62, cull_limit=0)
+                    read_only = bool(os.statvfs(d).f_flag & os.ST_RDONLY)
+                    raise OSError(errno.EROFS if read_only else errno.EACCES,
+                                  "Read-only file system" if read_only else "Permission denied", str(d))
+            self._open_index()
         except (OSError, sqlite3.Error) as e:
             raise _unwritable(self.root, e) from None
+
+    @property
+    def index(self) -> diskcache.Cache:
+        if self._index is None:
+            try:
+                self._open_index()
+            except (OSError, sqlite3.Error) as e:
+                raise StoreError(f"the index of the store at {self.root} cannot be opened ({e}); `artifacts ls`, "
+                                 "`show` and `export` work without it, other commands need a writable store") from None
+        return self._index
+
+    def _open_index(self) -> None:
+        # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad.
+        self._index = diskcache.Cache(str(self.root / "index"), eviction_policy="none",
+                                      size_limit=2**62, cull_limit=0)
 
     # ------------------------------------------------------------------ blobs
     def blob_path(self, digest: str) -> Path:
@@ -229,7 +252,8 @@ class ArtifactStore:
         return sorted(out, key=lambda r: r.get("started", 0))
 
     def close(self) -> None:
-        self.index.close()
+        if self._index is not None:
+            self._index.close()
 
 
 def _hex(digest: str) -> str:

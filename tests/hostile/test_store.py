@@ -203,3 +203,21 @@ def test_a_rerun_over_a_removed_blob_says_missing(store, tmp_path, monkeypatch):
     store.blob_path(next(iter(store.get_tree(digest).parts.values()))).unlink()
     _, run2 = run_toy(store, cfg)
     assert run2.reports[2].reason == f"output {digest[7:19]} missing from the store (removed by gc or by hand)"
+
+
+def test_a_read_only_store_can_still_be_listed_shown_and_exported(tmp_path, monkeypatch):
+    root = tmp_path / "store"
+    s = ArtifactStore(root)
+    good = s.put_artifact(cloud(4), meta={"stage": "input", "output": "cloud"})
+    s.save_run({"run_id": "r1", "started": 1, "stages": [{"name": "input", "outputs": {"cloud": good}}]})
+    s.close()
+    real_access = os.access
+    monkeypatch.setattr(store_mod.os, "access", lambda p, mode: False if str(p).startswith(str(root)) else
+                        real_access(p, mode))
+    ro = ArtifactStore(root, writable=False)
+    assert [r["digest"] for r in inspect.list_artifacts(ro)] == [good]
+    assert inspect.show(ro, good)["type"] == "pointcloud"
+    (path,) = inspect.export(ro, [good], tmp_path / "out")
+    assert path.name == "input.cloud.cloud.ply"
+    with pytest.raises(StoreError, match="no store at"):
+        ArtifactStore(tmp_path / "nothing-here", writable=False)
