@@ -5,7 +5,7 @@ import pytest
 
 from twinframe.core.errors import PipelineError
 from twinframe.tasks.interpret import InterpretConfig, interpret
-from twinframe.tasks.models.offline.knowledge import KnowledgeBase, KnowledgeInterpreter, DEFAULT_KNOWLEDGE_DIR
+from twinframe.tasks.models.offline.knowledge import DEFAULT_KNOWLEDGE_DIR, KnowledgeBase, KnowledgeInterpreter
 
 
 @pytest.fixture(scope="module")

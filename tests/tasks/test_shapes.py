@@ -4,7 +4,13 @@ import open3d as o3d
 import pytest
 
 from twinframe.core.errors import ConfigError
-from twinframe.tasks.shapes.catalog import (TARGET_CATEGORIES, TOOL_CATEGORIES, canonical_params, make_object, sample_params)
+from twinframe.tasks.shapes.catalog import (
+    TARGET_CATEGORIES,
+    TOOL_CATEGORIES,
+    canonical_params,
+    make_object,
+    sample_params,
+)
 
 TOOL_FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "screwdriver": ["tip"],
                  "knife": ["cutting_edge"], "spatula": ["blade"], "salt_shaker": ["dispensing_top"],
