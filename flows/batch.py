@@ -1,8 +1,13 @@
-"""`twinframe batch FILE`: many runs (a list of configs and/or a sweep over --set values) in one Prefect flow."""
+"""`twinframe batch FILE`: many runs (a list of configs and/or a sweep over --set values) in one Prefect flow.
+
+Items run N at once in worker processes here (`--workers N`), or on a dask.distributed cluster
+(`--cluster tcp://HOST:PORT` or `local:N`) through prefect-dask; see `twinframe.flows.engine.parallel`.
+"""
 from __future__ import annotations
 
 import itertools
 import json
+import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -12,6 +17,7 @@ from typing import Optional, Union
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from twinframe.core.errors import ConfigError, TwinframeError
+from twinframe.flows.engine import parallel
 from twinframe.flows.pipelines.config import read_yaml
 
 
@@ -32,10 +38,20 @@ class Sweep(BaseModel):
     to: Optional[str] = None
 
 
+class BatchSettings(BaseModel):
+    """How a batch runs: how many items at once on this machine, or on which Dask cluster, and retries."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    workers: Optional[int] = Field(None, ge=1)   # default: the cores this machine has
+    cluster: Optional[str] = None                # tcp://HOST:PORT of a running scheduler, or local:N
+    retries: int = Field(1, ge=0, le=10)         # re-runs of an item whose worker process died
+
+
 class BatchFile(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     runs: list[Union[Path, BatchRun]] = []
     sweep: Optional[Sweep] = None
+    batch: BatchSettings = BatchSettings()
 
 
 @dataclass
@@ -46,14 +62,16 @@ class Item:
     to: Optional[str] = None
 
 
-def expand(path: Path) -> list[Item]:
+def read_batch(path: Path) -> tuple[list[Item], BatchSettings]:
+    """The items of a batch file, in order, and its `batch:` settings (ConfigError on a bad file)."""
     try:
         spec = BatchFile.model_validate(read_yaml(path))
     except ValidationError as e:
         problems = "\n  ".join(f"{'.'.join(map(str, err['loc']))}: {err['msg']}" for err in e.errors())
         raise ConfigError(f"{path}: not a valid batch file:\n  {problems}\n"
                           "A batch file has `runs:` (config paths or {config, set, label}) and/or `sweep:` "
-                          "({config, set: {key.path: [values]}}); see configs/batch_example.yaml") from None
+                          "({config, set: {key.path: [values]}}), and optionally `batch:` ({workers, cluster, "
+                          "retries}); see configs/batch_example.yaml") from None
     base = path.resolve().parent
     items: list[Item] = []
     for r in spec.runs:
@@ -68,45 +86,87 @@ def expand(path: Path) -> list[Item]:
             items.append(Item(f"{cfg.stem} " + " ".join(sets), cfg, sets, spec.sweep.to))
     if not items:
         raise ConfigError(f"{path}: the batch lists no runs; add `runs:` or `sweep:`")
-    return items
+    return items, spec.batch
 
 
-def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path] = None, quiet: bool = False) -> int:
+def expand(path: Path) -> list[Item]:
+    return read_batch(path)[0]
+
+
+def run_item(item: Item, store_root: Optional[str] = None, prefect_api: Optional[str] = None,
+             default_store: Optional[str] = None) -> dict:
+    """Run one batch item as its own Prefect flow run; returns its summary row (failures included, never raised).
+
+    Module-level and picklable on purpose: worker processes and Dask workers import it by name.
+    """
+    import os
+
     from twinframe.flows import api
+
+    if prefect_api and not os.environ.get("PREFECT_API_URL"):
+        os.environ["PREFECT_API_URL"] = prefect_api     # a worker reports to the batch's server, never starts one
+    t0 = time.perf_counter()
+    row = {"label": item.label, "config": str(item.config), "set": item.overrides}
+    try:
+        loaded = api.load(item.config, item.overrides)
+        root = store_root or (None if loaded.cfg.store.root else default_store)
+        res = api.execute(loaded, store=api.open_store(loaded.cfg, Path(root) if root else None), to_stage=item.to)
+        row |= {"status": "failed" if res.error else "ok", "run_id": res.run.run_id,
+                "ran": sum(r.status == "ran" for r in res.run.reports),
+                "cached": sum(r.status == "cached" for r in res.run.reports),
+                "error": str(res.error) if res.error else ""}
+        row |= {k: res.summary[k] for k in ("frame", "quadrant") if k in res.summary}
+        res.run.store.close()
+    except TwinframeError as e:
+        row |= {"status": "failed", "run_id": "", "ran": 0, "cached": 0, "error": str(e)}
+    row["seconds"] = round(time.perf_counter() - t0, 3)
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row
+
+
+def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path] = None, quiet: bool = False,
+              workers: Optional[int] = None, cluster: Optional[str] = None, retries: Optional[int] = None) -> int:
+    """Run every item of a batch file, `workers` at once here or on a Dask `cluster`; exit code 1 if any failed."""
+    import os
+
     from twinframe.flows.engine import prefect_env
 
-    items = expand(path)
-    results: list[dict] = []
+    items, settings = read_batch(path)
+    # The command line first, then the batch file, then TWINFRAME_DASK_SCHEDULER, then the cores here.
+    if cluster or workers:
+        where = {"cluster": cluster, "workers": workers}
+    elif settings.cluster or settings.workers:
+        where = {"cluster": settings.cluster, "workers": settings.workers}
+    else:
+        where = {"cluster": os.environ.get("TWINFRAME_DASK_SCHEDULER") or None, "workers": None}
+    plan = parallel.plan(items=len(items), retries=settings.retries if retries is None else retries, **where)
     out = sys.stderr
-
-    def run_one(item: Item) -> dict:
-        i = len(results) + 1
-        t0 = time.perf_counter()
-        row = {"label": item.label, "config": str(item.config), "set": item.overrides}
-        if not quiet:
-            print(f"[{i}/{len(items)}] {item.label}", file=out, flush=True)
-        try:
-            loaded = api.load(item.config, item.overrides)
-            res = api.execute(loaded, store=api.open_store(loaded.cfg, store_override), to_stage=item.to)
-            row |= {"status": "failed" if res.error else "ok", "run_id": res.run.run_id,
-                    "ran": sum(r.status == "ran" for r in res.run.reports),
-                    "cached": sum(r.status == "cached" for r in res.run.reports),
-                    "error": str(res.error) if res.error else ""}
-            row |= {k: res.summary[k] for k in ("frame", "quadrant") if k in res.summary}
-        except TwinframeError as e:
-            row |= {"status": "failed", "run_id": "", "ran": 0, "cached": 0, "error": str(e)}
-        row["seconds"] = round(time.perf_counter() - t0, 3)
-        results.append(row)
-        return row
-
     first = _first_loadable(items)
+    # Stores are named absolutely, so a worker in another folder (or on another machine) finds the same one.
+    store_root = str(Path(store_override).resolve()) if store_override else None
+    default_store = str(Path(os.environ.get("TWINFRAME_STORE", "artifacts")).resolve())
     prefect_env.configure(first.cfg.prefect.mode if first else "server", first.cfg.prefect.port if first else 4200,
                           None, (lambda m: print(m, file=out)))
+    if not quiet:
+        print(f"batch {path.name}: {len(items)} runs, {plan.describe()}", file=out, flush=True)
+    done = [0]
+
+    def progress(row: dict) -> None:
+        done[0] += 1
+        if not quiet:
+            print(f"[{done[0]}/{len(items)}] {row['status']:<6} {row['seconds']:6.2f} s  {row['label']}",
+                  file=out, flush=True)
+
     from twinframe.flows.engine.prefect_flows import batch_flow
-    batch_flow(items, run_one, name=path.stem)
+    t0 = time.perf_counter()
+    results = batch_flow(items, run_item, name=path.stem, plan=plan, progress=progress, failed=_failed_row,
+                         kwargs={"store_root": store_root, "default_store": default_store,
+                                 "prefect_api": os.environ.get("PREFECT_API_URL")})
+    wall = time.perf_counter() - t0
     failed = [r for r in results if r["status"] != "ok"]
     if json_out:
-        print(json.dumps({"flow": "batch", "runs": results, "failed": len(failed)}, indent=1))
+        print(json.dumps({"flow": "batch", "runs": results, "failed": len(failed), "seconds": round(wall, 3),
+                          "runner": plan.describe()}, indent=1))
     else:
         print(f"\n{'#':>3}  {'status':<7} {'ran':>3} {'hit':>3} {'seconds':>8}  {'result':<34} run", file=out)
         for i, r in enumerate(results, 1):
@@ -114,8 +174,13 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
                   f"{_result(r):<34} {r['label']}", file=out)
             if r["error"]:
                 print(f"{'':>5}why: {r['error']}", file=out)
-        print(f"{len(results) - len(failed)} of {len(results)} runs ok", file=out)
+        print(f"{len(results) - len(failed)} of {len(results)} runs ok in {wall:.1f} s ({plan.describe()})", file=out)
     return 1 if failed else 0
+
+
+def _failed_row(item: Item, reason: str) -> dict:
+    return {"label": item.label, "config": str(item.config), "set": item.overrides, "status": "failed",
+            "run_id": "", "ran": 0, "cached": 0, "error": reason, "seconds": 0.0, "worker": ""}
 
 
 def _result(row: dict) -> str:

@@ -13,12 +13,13 @@ from twinframe.flows.engine.store import ArtifactStore, Tree
 def list_artifacts(store: ArtifactStore, run_id: str | None = None) -> list[dict]:
     """One row per artifact that a stored run produced or used, newest run first."""
     rows = []
-    runs = list(reversed(store.iter_runs()))
     if run_id:
-        runs = runs if run_id == "latest" else [r for r in runs if r["run_id"].startswith(run_id)]
-        if not runs:
+        found = store.records.find(run_id)          # one record, from the run index: no scan of runs/
+        if found is None:
             raise ConfigError(f"no stored run starts with {run_id!r}; list runs with `twinframe artifacts ls`")
-        runs = runs[:1]
+        runs = [found]
+    else:
+        runs = list(reversed(store.iter_runs()))
     seen = set()
     for rec in runs:
         for stage in rec.get("stages", []):
@@ -39,17 +40,17 @@ def resolve(store: ArtifactStore, ref: str) -> str:
     if "/" in ref:
         run_ref, _, out = ref.partition("/")
         stage, _, output = out.partition(".")
-        for rec in reversed(store.iter_runs()):
-            if rec["run_id"].startswith(run_ref) or run_ref == "latest":
-                for s in rec.get("stages", []):
-                    if s["name"] == stage and (output or len(s["outputs"]) == 1):
-                        outs = s["outputs"]
-                        if output in outs:
-                            return outs[output]
-                        if not output:
-                            return next(iter(outs.values()))
-                raise ConfigError(f"run {rec['run_id']} has no output {out!r}")
-        raise ConfigError(f"no stored run matches {run_ref!r}")
+        rec = store.records.find(run_ref)
+        if rec is None:
+            raise ConfigError(f"no stored run matches {run_ref!r}")
+        for s in rec.get("stages", []):
+            if s["name"] == stage and (output or len(s["outputs"]) == 1):
+                outs = s["outputs"]
+                if output in outs:
+                    return outs[output]
+                if not output:
+                    return next(iter(outs.values()))
+        raise ConfigError(f"run {rec['run_id']} has no output {out!r}")
     hexpart = ref.split(":")[-1].lower()
     if len(hexpart) == 64:
         return "sha256:" + hexpart
@@ -103,9 +104,9 @@ def export(store: ArtifactStore, digests: list[str], out_dir: Path) -> list[Path
 
 
 def run_outputs(store: ArtifactStore, run_id: str) -> list[str]:
-    for rec in reversed(store.iter_runs()):
-        if rec["run_id"].startswith(run_id) or run_id == "latest":
-            return [d for s in rec["stages"] for d in s.get("outputs", {}).values()]
+    rec = store.records.find(run_id)
+    if rec is not None:
+        return [d for s in rec["stages"] for d in s.get("outputs", {}).values()]
     raise ConfigError(f"no stored run matches {run_id!r}; list runs with `twinframe artifacts ls`")
 
 
@@ -115,11 +116,7 @@ def gc(store: ArtifactStore, dry_run: bool = False) -> dict:
     What a stored run references is never deleted: every output and input digest of every run
     record, and every index manifest, is a root, and roots keep the parts of their trees.
     """
-    roots: set[str] = set()
-    for rec in store.iter_runs():
-        roots |= set(rec.get("inputs", {}).values())
-        for s in rec.get("stages", []):
-            roots |= set(s.get("outputs", {}).values())
+    roots: set[str] = store.records.referenced_digests()    # every run's inputs and outputs, from the run index
     for key in list(store.index.iterkeys()):
         manifest = store.index.get(key) or {}
         roots |= set(manifest.get("outputs", {}).values())

@@ -116,7 +116,8 @@ def _vec(v) -> str:
 
 def cmd_batch(args) -> int:
     from twinframe.flows import batch
-    return batch.run_batch(Path(args.file), json_out=args.json, store_override=args.store, quiet=args.quiet)
+    return batch.run_batch(Path(args.file), json_out=args.json, store_override=args.store, quiet=args.quiet,
+                           workers=args.workers, cluster=args.cluster, retries=args.retries)
 
 
 # ---------------------------------------------------------------------- artifacts
@@ -217,6 +218,12 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("batch", help="run a list of configs and/or a sweep over --set values")
     b.add_argument("file", help="a batch YAML (see configs/batch_example.yaml)")
+    where = b.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run up to N items at once in worker processes here (default: batch.workers, else the cores here)")
+    where.add_argument("--cluster", metavar="tcp://HOST:PORT|local:N",
+                       help="run the items on a Dask cluster (default: batch.cluster, else $TWINFRAME_DASK_SCHEDULER)")
+    b.add_argument("--retries", type=int, metavar="N", help="re-runs of an item whose worker died (default: batch.retries, 1)")
     b.add_argument("--store", type=Path)
     b.add_argument("--json", action="store_true")
     b.add_argument("--quiet", action="store_true")

@@ -5,11 +5,13 @@ only after `twinframe.flows.engine.prefect_env.configure`, which chooses the API
 """
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable, Optional
 
 from prefect import flow, task
 from prefect.cache_policies import NO_CACHE
+from prefect.futures import as_completed
 
+from twinframe.flows.engine.parallel import Plan, worker_died
 from twinframe.flows.engine.runner import Run
 
 
@@ -27,11 +29,64 @@ def run_flow(run: Run, name: str) -> None:
     feature_flow()
 
 
-def batch_flow(items: list, run_one: Callable, name: str = "batch") -> list:
-    """Run each batch item as a subflow of one Prefect flow; one failure does not stop the others."""
+def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Optional[Plan] = None,
+               kwargs: Optional[dict] = None, progress: Callable[[dict], None] = lambda row: None,
+               failed: Optional[Callable[[Any, str], dict]] = None) -> list[dict]:
+    """Run each item (`run_one(item, **kwargs) -> row`) under one Prefect flow; rows come back in item order.
 
-    @flow(name="twinframe-batch", flow_run_name=name, persist_result=False, validate_parameters=False)
-    def _batch() -> list:
-        return [run_one(item) for item in items]
+    Serially, an item's run is a subflow of the batch flow. In parallel, each item is a task of the
+    batch flow submitted to the plan's task runner (processes here, or Dask), and its run is a flow
+    run inside that task. One failure does not stop the others. An item whose worker process died
+    is run again, at most `plan.retries` times: Dask re-runs it on another worker itself; a process
+    pool breaks as a whole, so the items it lost go to a fresh pool. Then it is reported failed.
+    """
+    plan = plan or Plan("serial")
+    kwargs = kwargs or {}
+    failed = failed or (lambda item, reason: {"status": "failed", "error": reason})
+
+    @flow(name="twinframe-batch", flow_run_name=name, persist_result=False, validate_parameters=False,
+          log_prints=False)
+    def _batch() -> list[dict]:
+        if plan.kind == "serial":
+            rows = []
+            for item in items:
+                rows.append(run_one(item, **kwargs))
+                progress(rows[-1])
+            return rows
+        item_task = task(run_one, name="batch-item", cache_policy=NO_CACHE, persist_result=False, retries=0)
+        rows: list[Optional[dict]] = [None] * len(items)
+        lost = [0] * len(items)
+        todo = list(range(len(items)))
+        while todo:
+            again = []
+            with plan.task_runner() as runner:
+                futures = {runner.submit(item_task.with_options(task_run_name=_run_name(items[i], i)),
+                                         parameters={"item": items[i], **kwargs}): i for i in todo}
+                for future in as_completed(list(futures)):
+                    i = futures[future]
+                    try:
+                        rows[i] = future.result()
+                    except Exception as e:                     # the item's process died, or a bug
+                        died = worker_died(e)
+                        if died and plan.kind == "processes" and lost[i] < plan.retries:
+                            lost[i] += 1
+                            again.append(i)
+                            continue
+                        rows[i] = failed(items[i], _why(e, died, plan))
+                    progress(rows[i])
+            todo = sorted(again)
+        return rows
 
     return _batch()
+
+
+def _run_name(item: Any, i: int) -> str:
+    return f"{i + 1}: {getattr(item, 'label', item)}"[:120]
+
+
+def _why(e: BaseException, died: bool, plan: Plan) -> str:
+    if died:
+        return (f"the worker process running it died ({type(e).__name__}) and it was retried {plan.retries} "
+                "time(s) (batch.retries); the store keeps every stage that finished, so running the batch "
+                "again resumes it")
+    return f"{type(e).__name__}: {e} (this is a bug in twinframe; please report it)"

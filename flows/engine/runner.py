@@ -264,15 +264,8 @@ class Run:
 
 
 def _previous_key_parts(store: ArtifactStore, config_id: str) -> dict[str, dict]:
-    """Key parts of each stage's latest run for this config, to explain what changed since."""
-    latest: dict[str, dict] = {}
-    for rec in store.iter_runs():
-        if rec.get("config") != config_id:
-            continue
-        for s in rec.get("stages", []):
-            if s.get("key_parts") and s.get("status") in ("ran", "cached"):
-                latest[s["name"]] = s["key_parts"]
-    return latest
+    """Key parts of each stage's latest run for this config, to explain what changed since (from the run index)."""
+    return store.records.latest_key_parts(config_id)
 
 
 def _get_path(model: Any, path: str):

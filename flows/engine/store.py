@@ -23,6 +23,7 @@ import diskcache
 from twinframe.core import codec
 from twinframe.core.artifacts import ARTIFACT_TYPES, Artifact
 from twinframe.core.errors import StoreError
+from twinframe.flows.engine.records import RunIndex
 
 TREE_KIND = "twinframe.tree/1"
 ALLOWED_SUFFIXES = (".json", ".png", ".npz", ".ply")
@@ -55,6 +56,7 @@ class ArtifactStore:
         # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad.
         self.index = diskcache.Cache(str(self.root / "index"), eviction_policy="none",
                                      size_limit=2**62, cull_limit=0)
+        self.records = RunIndex(self.root)      # what runs/ holds, without reading every record
 
     # ------------------------------------------------------------------ blobs
     def blob_path(self, digest: str) -> Path:
@@ -188,6 +190,7 @@ class ArtifactStore:
         with os.fdopen(fd, "w") as f:
             json.dump(record, f, indent=1, sort_keys=True)
         os.replace(tmp, path)
+        self.records.add(record)
         return path
 
     def iter_runs(self) -> list[dict]:
@@ -199,6 +202,7 @@ class ArtifactStore:
 
     def close(self) -> None:
         self.index.close()
+        self.records.close()
 
 
 def _hex(digest: str) -> str:

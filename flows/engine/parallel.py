@@ -1,0 +1,109 @@
+"""Where a batch's items run: one after another here, in N worker processes here, or on a Dask cluster.
+
+No scheduler of our own: N processes are Prefect's ProcessPoolTaskRunner, a cluster is prefect-dask's
+DaskTaskRunner (an existing `dask.distributed` scheduler at tcp://HOST:PORT, or a LocalCluster of N
+worker processes started for the batch). Workers share the artifact store through the filesystem;
+its per-key locks and temp-file-then-rename writes keep two workers from computing one key twice.
+Import Prefect-dependent parts only after `twinframe.flows.engine.prefect_env.configure`.
+"""
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+from typing import Optional
+
+from twinframe.core.errors import ConfigError
+
+_ADDRESS = re.compile(r"^(tcp|tls|ws|wss)://[^\s:/]+:\d{1,5}/?$")
+_LOCAL = re.compile(r"^local:(\d+)$")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How a batch runs: `serial`, `processes` (N here) or `dask` (a cluster, or a LocalCluster of N)."""
+
+    kind: str
+    workers: int = 1
+    address: Optional[str] = None       # tcp://HOST:PORT of a running scheduler; None with local:N
+    retries: int = 1                    # re-runs of an item whose worker process died
+
+    def describe(self) -> str:
+        if self.kind == "serial":
+            return "one at a time in this process"
+        if self.kind == "processes":
+            return f"up to {self.workers} at once in worker processes"
+        if self.address:
+            return f"on the Dask cluster at {self.address}"
+        return f"on a local Dask cluster of {self.workers} worker processes"
+
+    def task_runner(self):
+        """A fresh Prefect task runner for this plan (use it as a context manager)."""
+        if self.kind == "processes":
+            from prefect.task_runners import ProcessPoolTaskRunner
+            return ProcessPoolTaskRunner(max_workers=self.workers)
+        if self.kind == "dask":
+            dask_task_runner = _dask_task_runner_class()
+            import dask
+            # A killed worker's task is re-run elsewhere at most `retries` times, then reported failed
+            # (KilledWorker). This reaches the scheduler of a LocalCluster, which runs in this process; an
+            # existing cluster's scheduler reads it from its own config (see the README).
+            dask.config.set({"distributed.scheduler.allowed-failures": self.retries})
+            if self.address:
+                return dask_task_runner(address=self.address)
+            return dask_task_runner(cluster_class="distributed.LocalCluster",
+                                    cluster_kwargs={"n_workers": self.workers, "threads_per_worker": 1,
+                                                    "processes": True, "dashboard_address": None})
+        raise ValueError(f"a {self.kind} plan has no task runner")
+
+
+def cores() -> int:
+    """The cores this process may use (its CPU affinity, which containers and `taskset` narrow)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:                      # macOS
+        return os.cpu_count() or 1
+
+
+def plan(items: int, workers: Optional[int] = None, cluster: Optional[str] = None, retries: int = 1) -> Plan:
+    """The plan for `items` items: a cluster when one is named, else `workers` (default: the cores here).
+
+    One worker (or one item) runs in this process, as a plain sequence, with nothing to start.
+    """
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers {workers}: must be at least 1; leave it out to use the {cores()} cores here")
+    if retries < 0:
+        raise ConfigError(f"batch.retries {retries}: must be 0 or more")
+    if cluster:
+        cluster = cluster.strip()
+        local = _LOCAL.match(cluster)
+        if local:
+            n = int(local.group(1))
+            if n < 1:
+                raise ConfigError(f"--cluster {cluster}: a local cluster needs at least one worker, e.g. local:2")
+            return Plan("dask", workers=n, retries=retries)
+        if not _ADDRESS.match(cluster):
+            raise ConfigError(f"--cluster {cluster!r}: expected the address of a running Dask scheduler, "
+                              "tcp://HOST:PORT (e.g. tcp://10.0.0.5:8786, as `dask scheduler` prints it), "
+                              "or local:N to start N worker processes here")
+        return Plan("dask", address=cluster.rstrip("/"), retries=retries)
+    n = min(workers or cores(), max(items, 1))
+    return Plan("serial" if n == 1 else "processes", workers=n, retries=retries)
+
+
+def _dask_task_runner_class():
+    try:
+        from prefect_dask import DaskTaskRunner
+    except ImportError:
+        raise ConfigError("running a batch on a Dask cluster needs prefect-dask and distributed, which are not "
+                          "installed; install them with `pip install 'twinframe[dask]'` (on the workers too), "
+                          "or run on this machine with --workers N") from None
+    return DaskTaskRunner
+
+
+def worker_died(exc: BaseException) -> bool:
+    """True when an item failed because the process running it died, not because of the item itself."""
+    from concurrent.futures.process import BrokenProcessPool
+    if isinstance(exc, BrokenProcessPool):
+        return True
+    return type(exc).__name__ == "KilledWorker"       # distributed.scheduler.KilledWorker, without importing dask
