@@ -151,11 +151,11 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
         print(f"batch {path.name}: {len(items)} runs, {plan.describe()}", file=out, flush=True)
     done = [0]
 
-    def progress(row: dict) -> None:
+    def progress(row: dict) -> None:            # sys.stderr looked up here: Prefect pickles the flow's closure
         done[0] += 1
         if not quiet:
             print(f"[{done[0]}/{len(items)}] {row['status']:<6} {row['seconds']:6.2f} s  {row['label']}",
-                  file=out, flush=True)
+                  file=sys.stderr, flush=True)
 
     from twinframe.flows.engine.prefect_flows import batch_flow
     t0 = time.perf_counter()
