@@ -104,7 +104,8 @@ class RunIndex:
                 known = {r for (r,) in db.execute("SELECT run_id FROM runs")}
                 on_disk = {n[:-5] for n in names}
                 if known - on_disk:                   # a record was removed: what it referenced may go
-                    db.executescript("DELETE FROM runs; DELETE FROM latest; DELETE FROM refs;")
+                    for table in ("runs", "latest", "refs"):
+                        db.execute(f"DELETE FROM {table}")
                     known = set()
                 for run_id in sorted(on_disk - known):
                     rec = _read(self.runs_dir / f"{run_id}.json")
@@ -120,11 +121,13 @@ class RunIndex:
             # Rollback journal, not WAL: WAL needs shared memory, which a store on a network filesystem lacks.
             db.execute("PRAGMA busy_timeout = 60000")
             with _write(db):
-                db.executescript(_TABLES)
+                for statement in _TABLES.split(";"):
+                    db.execute(statement)
                 db.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
         except sqlite3.Error:
             db = sqlite3.connect(":memory:", isolation_level=None)   # read-only store: index in memory
-            db.executescript(_TABLES)
+            for statement in _TABLES.split(";"):
+                db.execute(statement)
             self._in_memory = True
         self._db = db
         return db

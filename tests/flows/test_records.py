@@ -1,0 +1,99 @@
+"""The run-record index answers as a scan of every record in runs/ would, and keeps up with runs/ by itself."""
+from __future__ import annotations
+
+import json
+import random
+
+import pytest
+
+from twinframe.flows.engine.records import RunIndex
+from twinframe.flows.engine.store import ArtifactStore
+
+
+def _records(seed: int, n: int) -> list[dict]:
+    rng = random.Random(seed)
+    recs = []
+    for i in range(n):
+        stages = []
+        for name in rng.sample(["interpret", "twin", "detect", "register"], rng.randint(0, 4)):
+            stages.append({"name": name, "status": rng.choice(["ran", "cached", "failed", "not run"]),
+                           "key_parts": {"stage": name, "settings": {"seed": rng.randint(0, 3)}} if rng.random() < 0.9 else {},
+                           "outputs": {"out": f"sha256:{rng.getrandbits(64):016x}"}})
+        recs.append({"run_id": f"2026{rng.randint(0, 10**6):06d}-{i:04x}", "flow": "feature",
+                     "config": rng.choice(["/c/a.yaml", "/c/b.yaml", "/c/c.yaml"]),
+                     "started": rng.uniform(0, 1000), "finished": 0, "status": "ok",
+                     "inputs": {"input.cloud": f"sha256:{rng.getrandbits(32):08x}"}, "stages": stages})
+    return recs
+
+
+def _scan_latest(recs: list[dict], config: str) -> dict:
+    latest = {}
+    for rec in sorted(recs, key=lambda r: r["started"]):
+        if rec["config"] == config:
+            for s in rec["stages"]:
+                if s["key_parts"] and s["status"] in ("ran", "cached"):
+                    latest[s["name"]] = s["key_parts"]
+    return latest
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_index_answers_as_a_scan_of_every_record(tmp_path, seed):
+    store = ArtifactStore(tmp_path / "store")
+    recs = _records(seed, 60)
+    for rec in recs:                                  # saved in random start order, as parallel runs finish
+        store.save_run(rec)
+    fresh = RunIndex(store.root)
+    for config in ("/c/a.yaml", "/c/b.yaml", "/c/c.yaml", "/c/none.yaml"):
+        assert fresh.latest_key_parts(config) == _scan_latest(recs, config)
+        assert store.records.latest_key_parts(config) == _scan_latest(recs, config)
+    newest = max(recs, key=lambda r: (r["started"], r["run_id"]))
+    assert fresh.find("latest")["run_id"] == newest["run_id"]
+    some = random.Random(seed).choice(recs)
+    assert fresh.find(some["run_id"][:12])["run_id"] == max(
+        (r for r in recs if r["run_id"].startswith(some["run_id"][:12])), key=lambda r: r["started"])["run_id"]
+    assert fresh.find("no-such-run") is None
+    want = {d for r in recs for d in r["inputs"].values()} | {d for r in recs for s in r["stages"]
+                                                               for d in s["outputs"].values()}
+    assert fresh.referenced_digests() == want
+    assert [r["run_id"] for r in fresh.runs(limit=3)] == [r["run_id"] for r in sorted(
+        recs, key=lambda r: (r["started"], r["run_id"]), reverse=True)[:3]]
+
+
+def test_records_written_without_the_index_are_picked_up_and_a_removed_one_is_forgotten(tmp_path):
+    store = ArtifactStore(tmp_path / "store")
+    recs = _records(7, 10)
+    for rec in recs[:5]:
+        store.save_run(rec)
+    for rec in recs[5:]:                              # as an older twinframe wrote them: JSON files only
+        (store.runs / f"{rec['run_id']}.json").write_text(json.dumps(rec))
+    index = RunIndex(store.root)
+    assert len(index.runs()) == 10
+    assert index.latest_key_parts("/c/a.yaml") == _scan_latest(recs, "/c/a.yaml")
+    gone = recs[0]
+    (store.runs / f"{gone['run_id']}.json").unlink()
+    assert {r["run_id"] for r in index.runs()} == {r["run_id"] for r in recs[1:]}
+    only_gone = set(gone["inputs"].values()) - {d for r in recs[1:] for d in r["inputs"].values()}
+    assert not only_gone & index.referenced_digests()
+    assert index.latest_key_parts("/c/b.yaml") == _scan_latest(recs[1:], "/c/b.yaml")
+
+
+def test_a_store_whose_index_cannot_be_written_still_answers_from_memory(tmp_path):
+    store = ArtifactStore(tmp_path / "store")
+    recs = _records(3, 8)
+    for rec in recs:
+        (store.runs / f"{rec['run_id']}.json").write_text(json.dumps(rec))
+    (store.root / "runs.sqlite").mkdir()              # not a database: as unwritable as a read-only store
+    index = RunIndex(store.root)
+    assert index.latest_key_parts("/c/c.yaml") == _scan_latest(recs, "/c/c.yaml")
+    assert index.find("latest")["run_id"] == max(recs, key=lambda r: (r["started"], r["run_id"]))["run_id"]
+
+
+def test_answers_come_from_the_database_not_from_reading_the_records_again(tmp_path):
+    store = ArtifactStore(tmp_path / "store")
+    recs = _records(11, 12)
+    for rec in recs:
+        store.save_run(rec)
+    want = _scan_latest(recs, "/c/a.yaml")
+    for path in store.runs.glob("*.json"):            # same number of records, none of them readable now
+        path.write_text("{not json")
+    assert RunIndex(store.root).latest_key_parts("/c/a.yaml") == want
