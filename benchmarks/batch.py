@@ -1,0 +1,155 @@
+"""Batch scale-out: a sweep of feature runs (tasks x twin seeds) cold serially, with --workers 2 and on a
+--cluster local:2, then again fully cached, then a store holding 10,000 more run records.
+Prints a table, then one RESULT line.
+
+    .venv/bin/python benchmarks/batch.py [--tasks 4] [--seeds 4] [--workers 2] [--port 4200] [--records 10000]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import secrets
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TASKS = ("hammer_nail", "mug_fill", "screwdriver_screw", "knife_cut", "spatula_flip", "drill_hole",
+         "mug_pour", "mug_place", "salt_dispense")
+
+
+def batch_file(folder: Path, tasks: int, seeds: int) -> Path:
+    lines = ["runs:"]
+    for name in TASKS[:tasks]:
+        for seed in range(1, seeds + 1):
+            cfg = REPO / "configs" / "tasks" / f"{name}.yaml"
+            lines.append(f"  - {{config: {cfg}, set: [stages.twin.seed={seed}], label: {name}-{seed}}}")
+    path = folder / "sweep.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def timed_batch(path: Path, store: Path, env: dict, *extra: str) -> tuple[float, dict]:
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "twinframe.flows.cli.main", "batch", str(path), "--store", str(store),
+                        "--json", "--quiet", *extra], cwd=REPO, env=env, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    try:
+        out = json.loads(r.stdout)
+    except ValueError:
+        sys.exit(f"batch {' '.join(extra)} failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
+    if r.returncode != 0:
+        bad = [(x["label"], x["error"]) for x in out["runs"] if x["status"] != "ok"]
+        print(f"  note: {len(bad)} runs failed with {' '.join(extra)}: {bad[:3]}", file=sys.stderr)
+    return dt, out
+
+
+def store_costs(store_root: Path, config: Path, repeats: int = 5) -> dict[str, float]:
+    """In-process seconds (best of `repeats`) of what a run start, status, ls --run latest and gc --dry-run read."""
+    from twinframe.flows import api, inspect
+    from twinframe.flows.engine.runner import Run
+    from twinframe.flows.engine.store import ArtifactStore
+
+    loaded = api.load(config, ["stages.twin.seed=1"])
+
+    def best(fn) -> float:
+        times = []
+        for _ in range(repeats):
+            store = ArtifactStore(store_root)
+            t0 = time.perf_counter()
+            fn(store)
+            times.append(time.perf_counter() - t0)
+            store.close()
+        return min(times)
+
+    return {
+        "run start": best(lambda s: Run(loaded.flow, loaded.cfg, s, config_id=loaded.config_id)),
+        "status": best(lambda s: api.status(loaded, store=s)),
+        "artifacts ls --run latest": best(lambda s: inspect.list_artifacts(s, "latest")),
+        "artifacts gc --dry-run": best(lambda s: inspect.gc(s, dry_run=True)),
+    }
+
+
+def add_records(store_root: Path, n: int, seed: int = 0) -> float:
+    """Write n synthetic run records shaped like the stored ones (other configs, same blobs); seconds to index them."""
+    from twinframe.flows.engine.records import RunIndex
+
+    runs = store_root / "runs"
+    templates = [json.loads(p.read_text()) for p in sorted(runs.glob("*.json"))]
+    rng = random.Random(seed)
+    for i in range(n):
+        rec = dict(rng.choice(templates))
+        rec["run_id"] = f"20200101-{i:06d}-{secrets.token_hex(3)}"
+        rec["started"] = rec["finished"] = 1.6e9 + i
+        rec["config"] = f"/elsewhere/config-{i % 500}.yaml"
+        (runs / f"{rec['run_id']}.json").write_text(json.dumps(rec))
+    t0 = time.perf_counter()
+    RunIndex(store_root).runs(limit=1)            # the first question indexes what it has not seen
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tasks", type=int, default=4)
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--port", type=int, default=4200)
+    ap.add_argument("--records", type=int, default=10000)
+    args = ap.parse_args()
+    sys.path.insert(0, str(REPO))
+    from twinframe.flows.engine import prefect_env
+
+    work = Path(tempfile.mkdtemp(prefix="twinframe-bench-batch-"))
+    env = dict(os.environ)
+    if not env.get("PREFECT_API_URL"):
+        prefect_env.ensure_server(args.port, lambda m: print(m, file=sys.stderr))
+        env["PREFECT_API_URL"] = f"http://127.0.0.1:{args.port}/api"
+    os.environ["PREFECT_API_URL"] = env["PREFECT_API_URL"]
+    path = batch_file(work, args.tasks, args.seeds)
+    n = args.tasks * args.seeds
+    w = str(args.workers)
+
+    serial_s, serial = timed_batch(path, work / "serial", env, "--workers", "1")
+    workers_s, _ = timed_batch(path, work / "workers", env, "--workers", w)
+    cluster_s, _ = timed_batch(path, work / "cluster", env, "--cluster", f"local:{w}")
+    cached_s, cached = timed_batch(path, work / "serial", env)                       # default: the cores here
+    cached_serial_s, cached_serial = timed_batch(path, work / "serial", env, "--workers", "1")
+    hits = [(r["ran"], r["cached"]) for r in cached["runs"] + cached_serial["runs"]]
+    if any(ran for ran, _ in hits):
+        print(f"  note: the cached re-runs computed stages: {hits}", file=sys.stderr)
+    per_item_s = sum(r["seconds"] for r in cached_serial["runs"]) / n
+
+    config = REPO / "configs" / "tasks" / f"{TASKS[0]}.yaml"
+    before = store_costs(work / "serial", config)
+    index_s = add_records(work / "serial", args.records)
+    after = store_costs(work / "serial", config)
+    overhead = {k: after[k] - before[k] for k in before}
+
+    ok = sum(r["status"] == "ok" for r in serial["runs"])
+    print(f"batch benchmark on {os.cpu_count()} cores: {n} feature runs ({args.tasks} tasks x {args.seeds} twin seeds), "
+          f"{ok} ok")
+    rows = [("cold, serially (--workers 1)", serial_s), (f"cold, --workers {w}", workers_s),
+            (f"cold, --cluster local:{w}", cluster_s), (f"fully cached, default (--workers {os.cpu_count()})", cached_s),
+            ("fully cached, --workers 1", cached_serial_s), ("engine time per cached item (serial)", per_item_s)]
+    for name, v in rows:
+        print(f"  {name:<46} {v:8.2f} s")
+    print(f"  speedup with --workers {w}: {serial_s / workers_s:.2f} (goal >= 1.7); cluster / workers "
+          f"{cluster_s / workers_s:.2f} (goal <= 1.15)")
+    print(f"  store with {args.records} more run records (indexed once in {index_s:.2f} s):")
+    for k in before:
+        print(f"    {k:<30} {before[k] * 1000:8.1f} ms -> {after[k] * 1000:8.1f} ms (+{overhead[k] * 1000:.1f} ms)")
+    print(f"RESULT batch serial_s={serial_s:.2f} workers2_s={workers_s:.2f} speedup={serial_s / workers_s:.3f} "
+          f"cluster2_s={cluster_s:.2f} cached_s={cached_s:.2f} cached_serial_s={cached_serial_s:.2f} "
+          f"per_item_overhead_s={per_item_s:.3f} runs10k_start_overhead_s={overhead['run start']:.4f} "
+          f"runs10k_status_overhead_s={overhead['status']:.4f} runs10k_ls_overhead_s={overhead['artifacts ls --run latest']:.4f} "
+          f"runs10k_gc_overhead_s={overhead['artifacts gc --dry-run']:.4f} items={n}")
+    shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
