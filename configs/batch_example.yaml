@@ -8,3 +8,7 @@ sweep:                                   # every combination of the listed value
   config: hammer_nail.yaml
   set:
     stages.twin.seed: [1, 2, 3]
+# batch:                                 # how the items run (the command line's --workers/--cluster win)
+#   workers: 4                           # at once in worker processes here; default: the cores here
+#   cluster: tcp://10.0.0.5:8786         # or a Dask scheduler (or local:N); see README "Batches"
+#   retries: 1                           # re-runs of an item whose worker process died
