@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
 import socket
 import sys
 import time
@@ -99,8 +100,6 @@ def run_item(item: Item, store_root: Optional[str] = None, prefect_api: Optional
 
     Module-level and picklable on purpose: worker processes and Dask workers import it by name.
     """
-    import os
-
     from twinframe.flows import api
 
     if prefect_api and not os.environ.get("PREFECT_API_URL"):
@@ -127,8 +126,6 @@ def run_item(item: Item, store_root: Optional[str] = None, prefect_api: Optional
 def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path] = None, quiet: bool = False,
               workers: Optional[int] = None, cluster: Optional[str] = None, retries: Optional[int] = None) -> int:
     """Run every item of a batch file, `workers` at once here or on a Dask `cluster`; exit code 1 if any failed."""
-    import os
-
     from twinframe.flows.engine import prefect_env
 
     items, settings = read_batch(path)
