@@ -129,14 +129,7 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
     from twinframe.flows.engine import prefect_env
 
     items, settings = read_batch(path)
-    # The command line first, then the batch file, then TWINFRAME_DASK_SCHEDULER, then the cores here.
-    if cluster or workers:
-        where = {"cluster": cluster, "workers": workers}
-    elif settings.cluster or settings.workers:
-        where = {"cluster": settings.cluster, "workers": settings.workers}
-    else:
-        where = {"cluster": os.environ.get("TWINFRAME_DASK_SCHEDULER") or None, "workers": None}
-    plan = parallel.plan(items=len(items), retries=settings.retries if retries is None else retries, **where)
+    plan = plan_for(len(items), settings, workers=workers, cluster=cluster, retries=retries)
     out = sys.stderr
     first = _first_loadable(items)
     # Stores are named absolutely, so a worker in another folder (or on another machine) finds the same one.
@@ -173,6 +166,19 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
                 print(f"{'':>5}why: {r['error']}", file=out)
         print(f"{len(results) - len(failed)} of {len(results)} runs ok in {wall:.1f} s ({plan.describe()})", file=out)
     return 1 if failed else 0
+
+
+def plan_for(n_items: int, settings: BatchSettings, workers: Optional[int] = None, cluster: Optional[str] = None,
+             retries: Optional[int] = None) -> parallel.Plan:
+    """Where the items run: the command line first, then the batch file, then TWINFRAME_DASK_SCHEDULER,
+    then the cores here."""
+    if cluster or workers:
+        where = {"cluster": cluster, "workers": workers}
+    elif settings.cluster or settings.workers:
+        where = {"cluster": settings.cluster, "workers": settings.workers}
+    else:
+        where = {"cluster": os.environ.get("TWINFRAME_DASK_SCHEDULER") or None, "workers": None}
+    return parallel.plan(items=n_items, retries=settings.retries if retries is None else retries, **where)
 
 
 def _failed_row(item: Item, reason: str) -> dict:

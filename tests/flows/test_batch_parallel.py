@@ -58,6 +58,17 @@ def test_batch_settings_come_from_the_batch_file(tmp_path):
         batch.read_batch(f)
 
 
+def test_the_command_line_wins_then_the_batch_file_then_the_environment(monkeypatch):
+    monkeypatch.setenv("TWINFRAME_DASK_SCHEDULER", "tcp://10.0.0.9:8786")
+    none, in_file = batch.BatchSettings(), batch.BatchSettings(workers=2, retries=3)
+    assert batch.plan_for(8, none).address == "tcp://10.0.0.9:8786"
+    assert batch.plan_for(8, in_file) == parallel.Plan("processes", workers=2, retries=3)
+    assert batch.plan_for(8, in_file, cluster="local:4") == parallel.Plan("dask", workers=4, retries=3)
+    assert batch.plan_for(8, in_file, workers=1, retries=0) == parallel.Plan("serial", workers=1, retries=0)
+    monkeypatch.delenv("TWINFRAME_DASK_SCHEDULER")
+    assert batch.plan_for(8, none).workers == min(8, parallel.cores())
+
+
 # ---------------------------------------------------------------------- real processes
 
 @pytest.fixture(scope="module")
