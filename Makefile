@@ -21,4 +21,4 @@ bench: setup
 	@for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) artifacts/objects artifacts/index artifacts/runs artifacts/locks
+	rm -rf $(VENV) artifacts/objects artifacts/index artifacts/runs artifacts/runs.sqlite artifacts/locks
