@@ -26,6 +26,7 @@ import diskcache
 from twinframe.core import codec
 from twinframe.core.artifacts import ARTIFACT_TYPES, Artifact
 from twinframe.core.errors import StoreError
+from twinframe.flows.engine.records import RunIndex
 
 TREE_KIND = "twinframe.tree/1"
 ALLOWED_SUFFIXES = (".json", ".png", ".npz", ".ply")
@@ -60,6 +61,7 @@ class ArtifactStore:
         self.runs = self.root / "runs"
         self.locks = self.root / "locks"
         self._index = None
+        self.records = RunIndex(self.root)      # what runs/ holds, without reading every record
         if not writable:
             if not self.objects.is_dir():
                 raise StoreError(f"no store at {self.root} (it has no objects/ folder); give the store's folder "
@@ -242,6 +244,7 @@ class ArtifactStore:
                 with contextlib.suppress(FileNotFoundError):
                     os.unlink(tmp)
             raise _unwritable(self.root, e) from None
+        self.records.add(record)
         return path
 
     def iter_runs(self) -> list[dict]:
@@ -254,6 +257,7 @@ class ArtifactStore:
     def close(self) -> None:
         if self._index is not None:
             self._index.close()
+        self.records.close()
 
 
 def _hex(digest: str) -> str:
