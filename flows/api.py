@@ -23,6 +23,7 @@ class Loaded:
     cfg: BaseModel
     config_id: str
     path: Optional[Path]
+    overrides: tuple[str, ...] = ()          # the --set values, as given
 
 
 def run_model(flow: FlowDef) -> type[BaseModel]:
@@ -46,7 +47,7 @@ def load(path: Path | str, overrides: list[str] = (), *, data: Optional[dict] = 
     base = path.resolve().parent if path else Path.cwd()
     cfg = config_mod.validate(run_model(flow), raw, str(path or "config"), base)
     config_id = str(path.resolve()) if path else (cfg.name or "inline")
-    return Loaded(flow, cfg, config_id, path)
+    return Loaded(flow, cfg, config_id, path, tuple(overrides))
 
 
 def open_store(cfg: Optional[BaseModel] = None, override: Optional[Path] = None) -> ArtifactStore:
@@ -88,6 +89,7 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
     store = store or open_store(loaded.cfg)
     run = Run(loaded.flow, loaded.cfg, store, config_id=loaded.config_id, from_stage=from_stage,
               to_stage=to_stage, progress=progress)
+    run.overrides = list(loaded.overrides)
     run.ingest()                     # input files are read and checked before any stage or Prefect starts
     run.check_inputs()
     error = None

@@ -103,7 +103,10 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
     prefect_env.configure(first.cfg.prefect.mode if first else "server", first.cfg.prefect.port if first else 4200,
                           None, (lambda m: print(m, file=out)))
     from twinframe.flows.engine.prefect_flows import batch_flow
+    batch_started = time.time()
     batch_flow(items, run_one, name=path.stem)
+    from twinframe.flows.report.records import save_batch
+    save_batch(api.open_store(first.cfg if first else None, store_override), path.stem, results, batch_started)
     failed = [r for r in results if r["status"] != "ok"]
     if json_out:
         print(json.dumps({"flow": "batch", "runs": results, "failed": len(failed)}, indent=1))

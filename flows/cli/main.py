@@ -249,7 +249,8 @@ def _extra_commands() -> list:
     from twinframe.flows.cli import arm as cli_arm
     from twinframe.flows.cli import capture as cli_capture
     from twinframe.flows.cli import doctor
-    return [cli_capture.add_command, cli_arm.add_commands, doctor.add_command]
+    from twinframe.flows.cli import report as cli_report
+    return [cli_capture.add_command, cli_arm.add_commands, doctor.add_command, cli_report.add_commands]
 
 
 _EXTRA_COMMANDS = _extra_commands()

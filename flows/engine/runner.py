@@ -79,6 +79,7 @@ class Run:
         self.reports: list[StageReport] = []
         self.run_id = time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
         self.started = time.time()
+        self.overrides: list[str] = []             # the --set values the config was loaded with
         self._previous = _previous_key_parts(store, config_id)
 
     # ------------------------------------------------------------------ planning
@@ -256,6 +257,7 @@ class Run:
     def record(self, status: str, error: str = "", summary: Optional[dict] = None) -> dict:
         rec = {"run_id": self.run_id, "flow": self.flow.name, "config": self.config_id,
                "started": self.started, "finished": time.time(), "status": status, "error": error,
+               "overrides": list(self.overrides),
                "inputs": {k: v for k, v in self.digests.items() if k.startswith("input.")},
                "stages": [{**r.as_json(), "key": r.key, "key_parts": r.key_parts} for r in self.reports],
                "summary": summary or {}}
