@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create or refresh the project's virtual environment (.venv) and the one system library Open3D
-# needs (libusb-1.0). Safe to run again: it only reinstalls when pyproject.toml changed.
+# needs (libusb-1.0), plus Debian's chromium for the browser tests. Safe to run again: it only
+# reinstalls when pyproject.toml changed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
@@ -17,6 +18,21 @@ if ! ldconfig -p 2>/dev/null | grep 'libusb-1.0.so.0' >/dev/null; then
   else
     echo "setup: Open3D needs libusb-1.0; install it (Debian/Ubuntu: apt-get install libusb-1.0-0, macOS: brew install libusb) and run again" >&2
     exit 1
+  fi
+fi
+
+# The browser tests drive Debian's own Chromium (no browser downloads); install it once when missing.
+if ! command -v chromium >/dev/null && command -v apt-get >/dev/null; then
+  if [ "$(id -u)" = 0 ]; then
+    echo "setup: installing chromium (the browser tests use it headless)" >&2
+    apt-get update -qq >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null \
+      || echo "setup: chromium could not be installed; the browser tests will be skipped" >&2
+  elif command -v sudo >/dev/null && sudo -n true 2>/dev/null; then
+    echo "setup: installing chromium with sudo (the browser tests use it headless)" >&2
+    sudo apt-get update -qq >/dev/null && sudo DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null \
+      || echo "setup: chromium could not be installed; the browser tests will be skipped" >&2
+  else
+    echo "setup: the browser tests need chromium (Debian/Ubuntu: apt-get install chromium); they are skipped without it" >&2
   fi
 fi
 
