@@ -7,9 +7,10 @@ from __future__ import annotations
 
 from typing import Callable
 
-from prefect import flow, task
+from prefect import flow, tags, task
 from prefect.cache_policies import NO_CACHE
 
+from twinframe.flows.engine import prefect_artifacts
 from twinframe.flows.engine.runner import Run
 
 
@@ -20,11 +21,15 @@ def run_flow(run: Run, name: str) -> None:
 
     @flow(name=f"twinframe-{run.flow.name}", flow_run_name=f"{name}-{run.run_id}", persist_result=False,
           validate_parameters=False, log_prints=False)
-    def feature_flow() -> None:
-        for stage in run.selected():
-            stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
+    def feature_flow(config: str, overrides: list[str]) -> None:
+        try:
+            for stage in run.selected():
+                stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
+        finally:
+            prefect_artifacts.publish_run(run)
 
-    feature_flow()
+    with tags(*prefect_artifacts.run_tags(run)):
+        feature_flow(run.config_id, list(run.overrides))
 
 
 def batch_flow(items: list, run_one: Callable, name: str = "batch") -> list:
@@ -32,6 +37,9 @@ def batch_flow(items: list, run_one: Callable, name: str = "batch") -> list:
 
     @flow(name="twinframe-batch", flow_run_name=name, persist_result=False, validate_parameters=False)
     def _batch() -> list:
-        return [run_one(item) for item in items]
+        rows = [run_one(item) for item in items]
+        prefect_artifacts.publish_batch(rows)
+        return rows
 
-    return _batch()
+    with tags("twinframe", "flow:batch"):
+        return _batch()
