@@ -51,7 +51,7 @@ def _result(row: dict) -> str:
 
 
 def _thumbnail(store: ArtifactStore, row: dict) -> str:
-    """The frame picture of a feature run, or the wheel picture of a pointing run, small."""
+    """The frame picture of a feature run (else its contact sheet or first twin), or a pointing run's wheel picture."""
     if not row.get("run_id"):
         return ""
     try:
@@ -66,10 +66,13 @@ def _thumbnail(store: ArtifactStore, row: dict) -> str:
                     return png_data_url(store.get_artifact(digest).rgb, max_side=160)
                 except StoreError:
                     return ""
+    twins = next(((s.get("outputs") or {}).get("twins") for s in rec.get("stages", []) if s["name"] == "twin"), None)
     digest = rec.get("inputs", {}).get("input.image")
-    if digest:
-        try:
+    try:
+        if twins:                    # a run that stopped early: its first twin image
+            return png_data_url(store.get_artifact(twins).views[0].rgb, max_side=160)
+        if digest:                   # a pointing run: the wheel picture
             return png_data_url(store.get_artifact(digest).rgb, max_side=160)
-        except StoreError:
-            return ""
+    except StoreError:
+        return ""
     return ""

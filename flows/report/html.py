@@ -7,10 +7,14 @@ browser's own DecompressionStream, which keeps the demo run's page well under 5 
 from __future__ import annotations
 
 import base64
+import contextlib
 import functools
 import gzip
 import json
+import os
+import tempfile
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import jinja2
@@ -129,12 +133,7 @@ def json_script(element_id: str, value: Any) -> str:
 @functools.lru_cache(maxsize=1)
 def plotly_loader() -> str:
     """plotly.js from the plotly package, gzip + base64 inline, and a script that unpacks it as `twinframePlotly`."""
-    try:
-        js = (resources.files("plotly") / "package_data" / "plotly.min.js").read_bytes()
-    except (ModuleNotFoundError, FileNotFoundError):
-        raise ConfigError("the report's 3D view needs the plotly package, which is not installed; "
-                          "reinstall twinframe (make setup, or pip install twinframe)") from None
-    packed = base64.b64encode(gzip.compress(js, compresslevel=6, mtime=0)).decode()
+    packed = base64.b64encode(_packed_plotly()).decode()
     return ('<script type="application/octet-stream" id="plotly-gz">' + packed + "</script>\n<script>\n"
             "window.twinframePlotly = (async function () {\n"
             "  var b64 = document.getElementById('plotly-gz').textContent, bin = atob(b64);\n"
@@ -144,3 +143,28 @@ def plotly_loader() -> str:
             "  var s = document.createElement('script'); s.text = await new Response(stream).text();\n"
             "  document.head.appendChild(s); return window.Plotly;\n"
             "})();\n</script>")
+
+
+def _packed_plotly() -> bytes:
+    """plotly.min.js gzipped, kept in the user's cache folder per plotly version (compressing takes ~0.5 s)."""
+    try:
+        from importlib.metadata import version
+        js_file = resources.files("plotly") / "package_data" / "plotly.min.js"
+        js_version = version("plotly")
+        js = js_file.read_bytes()
+    except (ModuleNotFoundError, FileNotFoundError, ImportError):
+        raise ConfigError("the report's 3D view needs the plotly package, which is not installed; "
+                          "reinstall twinframe (make setup, or pip install twinframe)") from None
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "twinframe" / f"plotly-{js_version}.min.js.gz"
+    with contextlib.suppress(OSError):
+        packed = cache.read_bytes()
+        if gzip.decompress(packed) == js:
+            return packed
+    packed = gzip.compress(js, compresslevel=6, mtime=0)
+    with contextlib.suppress(OSError):                 # no cache folder: compress again next time
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=cache.parent, prefix=".tmp-")
+        with os.fdopen(fd, "wb") as f:
+            f.write(packed)
+        os.replace(tmp, cache)
+    return packed

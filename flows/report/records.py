@@ -68,6 +68,14 @@ def list_runs(store: ArtifactStore, *, flow: str = "", status: str = "", config:
     return RunPage(matched[offset: offset + limit], len(matched), offset, limit)
 
 
+def warm_rows(store: ArtifactStore) -> int:
+    """Read every run record once into the row cache (the UI does this in the background at start)."""
+    names = _run_names(store)
+    for n in names:
+        _row_of(store, n)
+    return len(names)
+
+
 def run_row(rec: dict) -> dict:
     """The few fields of a run record that a list or a table shows."""
     summary = rec.get("summary") or {}

@@ -5,7 +5,9 @@ records (or, when filtered, one cached row per record), so it stays fast with ma
 """
 from __future__ import annotations
 
+import contextlib
 import html as html_mod
+import threading
 from urllib.parse import urlencode
 
 from starlette.applications import Starlette
@@ -98,10 +100,16 @@ def create_app(store: ArtifactStore) -> Starlette:
                                  f'<section><p class="error">{html_mod.escape(str(exc))}</p>'
                                  '<p><a href="/">all runs</a></p></section>'), status_code=404)
 
+    @contextlib.asynccontextmanager
+    async def lifespan(app):
+        # the first filtered list would read every record; do that before anyone asks
+        threading.Thread(target=records.warm_rows, args=(store,), daemon=True, name="twinframe-ui-warm").start()
+        yield
+
     routes = [Route("/", run_list), Route("/api/runs", runs_json), Route("/runs/{run_id}", run_page),
               Route("/batches/{batch_id}", batch_page), Route("/artifacts/{digest}/lineage", lineage),
               Route("/diff", diff)]
-    return Starlette(routes=routes, exception_handlers={TwinframeError: not_found})
+    return Starlette(routes=routes, exception_handlers={TwinframeError: not_found}, lifespan=lifespan)
 
 
 def serve(store: ArtifactStore, host: str = "127.0.0.1", port: int = 8765) -> None:

@@ -127,3 +127,27 @@ def test_ui_lists_the_demo_run_and_its_diff_names_the_changed_setting(browser, r
     assert page.eval_on_selector_all("#run-list tbody tr", "els => els.length") == 0
     assert errors == []
     page.close()
+
+
+def test_batch_table_sorts_on_a_click_and_links_each_run(browser, runs, tmp_path):
+    store, first, second = runs
+    rng = np.random.default_rng(7)
+    seconds = rng.uniform(0.1, 9.0, size=2).round(2).tolist()      # the table shows two decimals
+    rows = [{"label": "a", "status": "ok", "run_id": first, "seconds": seconds[0]},
+            {"label": "b", "status": "ok", "run_id": second, "seconds": seconds[1]},
+            {"label": "c", "status": "failed", "run_id": "", "seconds": 0.05, "error": "no task matches 'sandwich'"}]
+    from twinframe.flows.report.batch_page import batch_report
+    bid = records.save_batch(store, "sorting", rows, time.time())
+    html = tmp_path / "batch.html"
+    html.write_text(batch_report(store, records.find_batch(store, bid)))
+    page, errors = open_page(browser, html.as_uri())
+    header = page.locator("#batch-runs th", has_text="seconds")
+    order = "els => els.map(e => e.cells[6].textContent)"
+    header.click()
+    assert [float(x) for x in page.eval_on_selector_all("#batch-runs tbody tr", order)] == sorted(seconds + [0.05])
+    header.click()
+    assert [float(x) for x in page.eval_on_selector_all("#batch-runs tbody tr", order)] == sorted(seconds + [0.05])[::-1]
+    assert page.locator(f"a[href='{first}.html']").count() == 1
+    assert page.locator("#batch-runs img.thumb").count() == 2
+    assert errors == []
+    page.close()
