@@ -113,17 +113,22 @@ def create_app(store: ArtifactStore) -> Starlette:
 
 
 def serve(store: ArtifactStore, host: str = "127.0.0.1", port: int = 8765) -> None:
-    """Serve the UI until interrupted."""
+    """Serve the UI until interrupted; a port already in use is a ConfigError, said before anything starts."""
+    import socket
     import sys
 
     import uvicorn
 
-    print(f"twinframe ui: http://{host}:{port}/ over {store.root} (read-only; Ctrl-C stops)", file=sys.stderr)
+    from twinframe.core.errors import ConfigError
     try:
-        uvicorn.run(create_app(store), host=host, port=port, log_level="warning")
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            s.bind((host, port))
     except OSError as e:
-        from twinframe.core.errors import ConfigError
-        raise ConfigError(f"ui: cannot listen on {host}:{port}: {e.strerror}; pick another --port") from None
+        raise ConfigError(f"ui: cannot listen on {host}:{port} ({e.strerror}); pick another --port, "
+                          "or stop what uses it") from None
+    print(f"twinframe ui: http://{host}:{port}/ over {store.root} (read-only; Ctrl-C stops)", file=sys.stderr)
+    uvicorn.run(create_app(store), host=host, port=port, log_level="warning")
 
 
 def _previous_on_page(rows: list[dict], i: int) -> str:

@@ -175,3 +175,44 @@ def test_report_json_says_what_it_wrote(demo, tmp_path, capsys):
     assert said["report"] == [{"path": str(out), "bytes": out.stat().st_size}]
     assert main(["report", "latest", "--to", str(tmp_path / "r.txt"), "--store", str(store.root)]) == 2
     assert "should name an .html file" in capsys.readouterr().err
+
+
+def test_a_model_backends_prompts_and_replies_are_on_the_page(tmp_path):
+    from twinframe.core.artifacts import ModelLog
+    from twinframe.flows.report.stages import stages_section
+
+    store = ArtifactStore(tmp_path / "store")
+    log = ModelLog(backend="anthropic", exchanges=[{"url": "https://api.example/v1/messages", "status": 200,
+                                                     "request": {"messages": [{"content": "which tool <drives> a nail?"}]},
+                                                     "reply": {"content": "a hammer"}}])
+    digest = store.put_artifact(log, meta={"stage": "interpret", "output": "modellog"})
+    empty = store.put_artifact(ModelLog(backend="knowledge"), meta={"stage": "twin", "output": "modellog"})
+    rec = {"stages": [{"name": "interpret", "status": "ran", "seconds": 1.5, "reason": "first run",
+                       "outputs": {"modellog": digest}, "key_parts": {}},
+                      {"name": "twin", "status": "cached", "seconds": 0.0, "reason": "", "outputs": {"modellog": empty}}]}
+    text = stages_section(store, rec)
+    assert "model log (anthropic, 1 exchanges)" in text and text.count('class="modellog"') == 1
+    assert "which tool &lt;drives&gt; a nail?" in text and "a hammer" in text      # escaped, never markup
+
+
+def test_ui_on_another_host_warns_that_it_has_no_login(tmp_path, monkeypatch, capsys):
+    from twinframe.flows.ui import app
+
+    served = {}
+    monkeypatch.setattr(app, "serve", lambda store, host, port: served.update(host=host, port=port))
+    assert main(["ui", "--host", "0.0.0.0", "--port", "9999", "--store", str(tmp_path / "s")]) == 0
+    assert served == {"host": "0.0.0.0", "port": 9999}
+    assert "warning: serving on 0.0.0.0" in capsys.readouterr().err
+    assert main(["ui", "--store", str(tmp_path / "s")]) == 0
+    assert served["host"] == "127.0.0.1" and "warning" not in capsys.readouterr().err
+
+
+def test_ui_on_a_busy_port_is_a_config_error_naming_it(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        port = s.getsockname()[1]
+        assert main(["ui", "--port", str(port), "--store", str(tmp_path / "s")]) == 2
+    assert f"cannot listen on 127.0.0.1:{port}" in capsys.readouterr().err
