@@ -136,10 +136,8 @@ def plotly_loader() -> str:
     packed = base64.b64encode(_packed_plotly()).decode()
     return ('<script type="application/octet-stream" id="plotly-gz">' + packed + "</script>\n<script>\n"
             "window.twinframePlotly = (async function () {\n"
-            "  var b64 = document.getElementById('plotly-gz').textContent, bin = atob(b64);\n"
-            "  var bytes = new Uint8Array(bin.length);\n"
-            "  for (var i = 0; i < bin.length; i++) bytes[i] = bin.charCodeAt(i);\n"
-            "  var stream = new Blob([bytes]).stream().pipeThrough(new DecompressionStream('gzip'));\n"
+            "  var packed = await fetch('data:application/gzip;base64,' + document.getElementById('plotly-gz').textContent);\n"
+            "  var stream = packed.body.pipeThrough(new DecompressionStream('gzip'));\n"
             "  var s = document.createElement('script'); s.text = await new Response(stream).text();\n"
             "  document.head.appendChild(s); return window.Plotly;\n"
             "})();\n</script>")

@@ -24,7 +24,7 @@ STAGES = """
  {% for name, digest in s.outputs %}
  <tr><td>{{ name }}</td><td class="mono">{{ digest }}</td>
  <td><code class="copy">twinframe artifacts show {{ digest | short }}{{ store_arg }}</code>
- {% if lineage_href %} &middot; <a href="{{ lineage_href(digest) }}">lineage</a>{% endif %}</td></tr>
+ {% if lineage_href %} &middot; <a class="lineage" href="{{ lineage_href(digest) }}?run={{ run_id }}">lineage</a>{% endif %}</td></tr>
  {% endfor %}</tbody></table>{% endif %}
  {% if s.modellog %}<h4>model log ({{ s.modellog.backend }}, {{ s.modellog.exchanges | length }} exchanges)</h4>
  {% for ex in s.modellog.exchanges %}<pre class="modellog">{{ ex | tojson_compact }}</pre>{% endfor %}{% endif %}
@@ -49,7 +49,7 @@ def stages_section(store: ArtifactStore, rec: dict, lineage_href=None, store_arg
                        "reason": s.get("reason", ""), "key": s.get("key"), "parts": parts, "part_tables": tables,
                        "outputs": sorted((s.get("outputs") or {}).items()),
                        "modellog": _modellog(store, (s.get("outputs") or {}).get("modellog"))})
-    return render(STAGES, stages=stages, lineage_href=lineage_href, store_arg=store_arg)
+    return render(STAGES, stages=stages, lineage_href=lineage_href, store_arg=store_arg, run_id=rec.get("run_id", ""))
 
 
 def _modellog(store: ArtifactStore, digest):

@@ -22,7 +22,7 @@ from twinframe.flows.report import records
 from twinframe.flows.report.batch_page import batch_report
 from twinframe.flows.report.diff import diff_page
 from twinframe.flows.report.html import page, render
-from twinframe.flows.report.lineage_page import lineage_page
+from twinframe.flows.report.lineage_page import lineage_in_run, lineage_page
 from twinframe.flows.report.run_page import Links, run_report
 
 PAGE_SIZE = 50
@@ -88,7 +88,9 @@ def create_app(store: ArtifactStore) -> Starlette:
 
     def lineage(request: Request):
         digest = inspect.resolve(store, request.path_params["digest"])
-        return HTMLResponse(lineage_page(inspect.lineage(store, digest), digest, _LINKS.run))
+        run = request.query_params.get("run")
+        chain = lineage_in_run(records.find_run(store, run), digest) if run else []
+        return HTMLResponse(lineage_page(chain or inspect.lineage(store, digest), digest, _LINKS.run))
 
     def diff(request: Request):
         q = request.query_params

@@ -123,6 +123,12 @@ def test_ui_lists_the_demo_run_and_its_diff_names_the_changed_setting(browser, r
     assert reran["interpret"] == "cached" and reran["twin"] == "ran"
     page.goto(f"{ui}/runs/{first}")
     page.wait_for_selector("#scene3d[data-drawn=yes]", timeout=60_000)
+    page.locator("details.stage[data-stage=frame] summary").click()
+    page.locator("details.stage[data-stage=frame] a.lineage").first.click()
+    page.wait_for_selector("#lineage g.node")
+    labels = page.eval_on_selector_all("#lineage g.node text:first-of-type", "els => els.map(e => e.textContent)")
+    assert {"input.cloud", "interpret.taskspec", "register.registration"} <= set(labels)
+    assert page.locator("#lineage line.edge").count() >= len(labels) - 1
     page.goto(f"{ui}/?flow=pointing")
     assert page.eval_on_selector_all("#run-list tbody tr", "els => els.length") == 0
     assert errors == []

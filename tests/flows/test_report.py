@@ -16,7 +16,7 @@ from twinframe.flows.engine.store import ArtifactStore
 from twinframe.flows.report import records, scene3d
 from twinframe.flows.report.batch_page import batch_report
 from twinframe.flows.report.diff import diff_runs
-from twinframe.flows.report.lineage_page import lineage_svg
+from twinframe.flows.report.lineage_page import lineage_in_run, lineage_svg
 from twinframe.flows.report.run_page import run_report
 
 REPO = Path(__file__).resolve().parents[2]
@@ -165,6 +165,7 @@ def test_lineage_graph_has_a_box_per_artifact_and_an_arrow_per_input(demo):
     inputs = {d for e in chain for d in e["inputs"].values()}
     assert svg.count('<g class="node"') == len({e["digest"] for e in chain} | inputs)
     assert svg.count('<line class="edge"') == sum(len(e["inputs"]) for e in chain)
+    assert lineage_in_run(rec, frame) == chain           # one record is enough: its stages list their inputs
 
 
 def test_report_json_says_what_it_wrote(demo, tmp_path, capsys):
