@@ -90,7 +90,7 @@ def _getter(store: ArtifactStore, rec: dict) -> Callable[[str], Any]:
 
 
 def _missing(what: str) -> str:
-    return f'<p class="missing">{html_mod.escape(what)} is not in this run (the stage did not run or failed).</p>'
+    return f'<p class="missing">Not in this run: {html_mod.escape(what)} (its stage did not run, or failed).</p>'
 
 
 # ---------------------------------------------------------------------- the feature flow
@@ -193,17 +193,17 @@ def _feature_body(rec: dict, get) -> tuple[str, str]:
     parts = []
     spec = get("interpret.taskspec")
     parts.append(render(TASK, spec=spec) if spec is not None else _section("task", "Request and task",
-                                                                            _missing("The task spec")))
+                                                                            _missing("task spec")))
     twins, dets, masks, scores = get("twin.twins"), get("detect.detections"), get("segment.masks"), get("score.scores")
     parts.append(_views(twins, dets, masks, scores) if twins is not None else
-                 _section("twins", "Twin images", _missing("The twin images")))
+                 _section("twins", "Twin images", _missing("twin images")))
     tf = get("reconstruct.twin_feature")
     if tf is not None:
         fp = np.asarray(tf.feature_points)
         parts.append(render(FEATURE, tf=tf, n_points=len(fp), span=float(np.ptp(fp, axis=0).max()) if len(fp) else 0.0,
                             n_verts=len(tf.mesh.vertices), n_faces=len(tf.mesh.faces)))
     else:
-        parts.append(_section("feature", "Lifted feature", _missing("The lifted feature")))
+        parts.append(_section("feature", "Lifted feature", _missing("lifted feature")))
     reg, frame = get("register.registration"), get("frame.frame")
     scripts = ""
     if reg is not None:
@@ -215,12 +215,12 @@ def _feature_body(rec: dict, get) -> tuple[str, str]:
                    " return P.newPlot('scene3d', fig.data, fig.layout, {responsive: true, displaylogo: false}); })"
                    ".then(function () { document.getElementById('scene3d').dataset.drawn = 'yes'; });</script>")
     else:
-        parts.append(_section("registration", "Registration", _missing("The registration")))
+        parts.append(_section("registration", "Registration", _missing("registration")))
     if frame is not None:
         pic = get("frame.picture")
         parts.append(render(FRAME, f=frame, picture=png_data_url(pic.rgb) if pic is not None else ""))
     else:
-        parts.append(_section("frame", "Task frame", _missing("The frame")))
+        parts.append(_section("frame", "Task frame", _missing("frame")))
     parts.append(_dispatch(get))
     return "".join(parts), scripts
 
@@ -291,7 +291,7 @@ def _pointing_body(rec: dict, get) -> tuple[str, str]:
     answer, target, image = get("quadrant.answer"), get("centroid.target"), get("input.image")
     parts = []
     if answer is None or image is None:
-        parts.append(_section("answer", "Request and answer", _missing("The quadrant answer")))
+        parts.append(_section("answer", "Request and answer", _missing("quadrant answer")))
     else:
         rgb = np.asarray(image.rgb)
         h, w = rgb.shape[:2]

@@ -217,3 +217,15 @@ def test_ui_on_a_busy_port_is_a_config_error_naming_it(tmp_path, capsys):
         port = s.getsockname()[1]
         assert main(["ui", "--port", str(port), "--store", str(tmp_path / "s")]) == 2
     assert f"cannot listen on 127.0.0.1:{port}" in capsys.readouterr().err
+
+
+def test_a_failed_run_has_a_page_that_says_why_and_what_is_missing(tmp_path):
+    store = ArtifactStore(tmp_path / "store")
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("flow: feature\ntask: make me a sandwich\n")
+    res = api.execute(api.load(cfg), store=store, use_prefect=False, to_stage="twin")
+    assert res.error is not None
+    text = run_report(store, records.find_run(store, "latest"))
+    assert '<span class="status-failed">failed</span>' in text and "sandwich" in text
+    assert "Not in this run: task spec" in text and "Not in this run: twin images" in text
+    assert 'data-stage="interpret"' in text and 'id="scene3d"' not in text
