@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import html as html_mod
+import re
 import threading
 from urllib.parse import urlencode
 
@@ -15,7 +16,7 @@ from starlette.requests import Request
 from starlette.responses import HTMLResponse, JSONResponse
 from starlette.routing import Route
 
-from twinframe.core.errors import TwinframeError
+from twinframe.core.errors import ConfigError, TwinframeError
 from twinframe.flows import inspect
 from twinframe.flows.engine.store import ArtifactStore
 from twinframe.flows.report import records
@@ -87,7 +88,10 @@ def create_app(store: ArtifactStore) -> Starlette:
         return HTMLResponse(batch_report(store, records.find_batch(store, request.path_params["batch_id"]), _LINKS))
 
     def lineage(request: Request):
-        digest = inspect.resolve(store, request.path_params["digest"])
+        ref = request.path_params["digest"]
+        if not re.fullmatch(r"(sha256:)?[0-9a-f]{6,64}", ref):
+            raise ConfigError(f"{ref!r} is not an artifact digest; give 6 to 64 hex digits, as `twinframe artifacts ls` shows")
+        digest = inspect.resolve(store, ref)
         run = request.query_params.get("run")
         chain = lineage_in_run(records.find_run(store, run), digest) if run else []
         return HTMLResponse(lineage_page(chain or inspect.lineage(store, digest), digest, _LINKS.run))
@@ -121,7 +125,6 @@ def serve(store: ArtifactStore, host: str = "127.0.0.1", port: int = 8765) -> No
 
     import uvicorn
 
-    from twinframe.core.errors import ConfigError
     try:
         with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)

@@ -229,3 +229,22 @@ def test_a_failed_run_has_a_page_that_says_why_and_what_is_missing(tmp_path):
     assert '<span class="status-failed">failed</span>' in text and "sandwich" in text
     assert "Not in this run: task spec" in text and "Not in this run: twin images" in text
     assert 'data-stage="interpret"' in text and 'id="scene3d"' not in text
+
+
+def test_ui_answers_json_and_says_not_found_in_words(tmp_path):
+    import warnings
+
+    warnings.filterwarnings("ignore", message=".*httpx.*")
+    from starlette.testclient import TestClient
+
+    from twinframe.flows.ui.app import create_app
+    store = ArtifactStore(tmp_path / "store")
+    ids = [_fake_run(store, i, status="failed" if i % 2 else "ok") for i in range(5)]
+    client = TestClient(create_app(store))
+    got = client.get("/api/runs?status=failed").json()
+    assert got["total"] == 2 and [r["run_id"] for r in got["runs"]] == [ids[3], ids[1]]
+    r = client.get("/runs/1999")
+    assert r.status_code == 404 and "no stored run starts with &#x27;1999&#x27;" in r.text
+    r = client.get("/artifacts/..index/lineage")
+    assert r.status_code == 404 and "is not an artifact digest" in r.text
+    assert client.post("/").status_code == 405                     # read-only: GET only
