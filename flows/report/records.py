@@ -68,6 +68,14 @@ def list_runs(store: ArtifactStore, *, flow: str = "", status: str = "", config:
     return RunPage(matched[offset: offset + limit], len(matched), offset, limit)
 
 
+def previous_run(store: ArtifactStore, rec: dict) -> Optional[str]:
+    """The run id of the newest run of the same config that started before `rec`, if any."""
+    rows = list_runs(store, config=rec.get("config", ""), limit=10**9).rows
+    older = [r for r in rows if r["config"] == rec.get("config") and r["run_id"] != rec.get("run_id")
+             and r["started"] <= rec.get("started", 0)]
+    return older[0]["run_id"] if older else None
+
+
 def warm_rows(store: ArtifactStore) -> int:
     """Read every run record once into the row cache (the UI does this in the background at start)."""
     names = _run_names(store)

@@ -27,6 +27,7 @@ class Links:
     run: Callable[[str], str] = lambda run_id: f"{run_id}.html"
     lineage: Optional[Callable[[str], str]] = None
     home: Optional[str] = None
+    diff: Optional[Callable[[dict], str]] = None       # record -> link to its diff with the config's previous run
 
 
 def run_report(store: ArtifactStore, rec: dict, links: Links = Links()) -> str:
@@ -40,6 +41,9 @@ def run_report(store: ArtifactStore, rec: dict, links: Links = Links()) -> str:
     body = _header(rec) + body + stages_section(store, rec, links.lineage, store_arg)
     when = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(rec.get("started", 0)))
     nav = [("all runs", links.home)] if links.home else []
+    diff_href = links.diff(rec) if links.diff else ""
+    if diff_href:
+        nav.append(("diff with the previous run of this config", diff_href))
     return page(f"twinframe run {rec.get('run_id', '')}",
                 f"{rec.get('flow', '')} flow · {rec.get('config', '')} · started {when} · status {rec.get('status', '')}",
                 body, scripts=scripts, nav=nav)

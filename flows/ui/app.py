@@ -6,6 +6,7 @@ records (or, when filtered, one cached row per record), so it stays fast with ma
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import html as html_mod
 import re
 import threading
@@ -82,7 +83,8 @@ def create_app(store: ArtifactStore) -> Starlette:
 
     def run_page(request: Request):
         rec = records.find_run(store, request.path_params["run_id"])
-        return HTMLResponse(run_report(store, rec, _LINKS))
+        links = dataclasses.replace(_LINKS, diff=lambda r: _diff_href(store, r))
+        return HTMLResponse(run_report(store, rec, links))
 
     def batch_page(request: Request):
         return HTMLResponse(batch_report(store, records.find_batch(store, request.path_params["batch_id"]), _LINKS))
@@ -134,6 +136,11 @@ def serve(store: ArtifactStore, host: str = "127.0.0.1", port: int = 8765) -> No
                           "or stop what uses it") from None
     print(f"twinframe ui: http://{host}:{port}/ over {store.root} (read-only; Ctrl-C stops)", file=sys.stderr)
     uvicorn.run(create_app(store), host=host, port=port, log_level="warning")
+
+
+def _diff_href(store: ArtifactStore, rec: dict) -> str:
+    prev = records.previous_run(store, rec)
+    return f"/diff?{urlencode({'a': prev, 'b': rec['run_id']})}" if prev else ""
 
 
 def _previous_on_page(rows: list[dict], i: int) -> str:

@@ -248,3 +248,7 @@ def test_ui_answers_json_and_says_not_found_in_words(tmp_path):
     r = client.get("/artifacts/..index/lineage")
     assert r.status_code == 404 and "is not an artifact digest" in r.text
     assert client.post("/").status_code == 405                     # read-only: GET only
+    other = _fake_run(store, 9, config="/cfg/other.yaml")
+    page = client.get(f"/runs/{ids[4]}").text
+    assert f'href="/diff?a={ids[3]}&amp;b={ids[4]}"' in page          # the previous run of the same config
+    assert "/diff?" not in client.get(f"/runs/{other}").text and "/diff?" not in client.get(f"/runs/{ids[0]}").text
