@@ -148,11 +148,14 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
                   file=sys.stderr, flush=True)
 
     from twinframe.flows.engine.prefect_flows import batch_flow
-    t0 = time.perf_counter()
+    t0, batch_started = time.perf_counter(), time.time()
     results = batch_flow(items, run_item, name=path.stem, plan=plan, progress=progress, failed=_failed_row,
                          kwargs={"store_root": store_root, "default_store": default_store,
                                  "prefect_api": os.environ.get("PREFECT_API_URL")})
     wall = time.perf_counter() - t0
+    from twinframe.flows import api
+    from twinframe.flows.report.records import save_batch
+    save_batch(api.open_store(first.cfg if first else None, store_override), path.stem, results, batch_started)
     failed = [r for r in results if r["status"] != "ok"]
     if json_out:
         print(json.dumps({"flow": "batch", "runs": results, "failed": len(failed), "seconds": round(wall, 3),

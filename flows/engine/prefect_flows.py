@@ -7,10 +7,11 @@ from __future__ import annotations
 
 from typing import Any, Callable, Optional
 
-from prefect import flow, task
+from prefect import flow, tags, task
 from prefect.cache_policies import NO_CACHE
 from prefect.futures import as_completed
 
+from twinframe.flows.engine import prefect_artifacts
 from twinframe.flows.engine.parallel import Plan, worker_died
 from twinframe.flows.engine.runner import Run
 
@@ -22,11 +23,15 @@ def run_flow(run: Run, name: str) -> None:
 
     @flow(name=f"twinframe-{run.flow.name}", flow_run_name=f"{name}-{run.run_id}", persist_result=False,
           validate_parameters=False, log_prints=False)
-    def feature_flow() -> None:
-        for stage in run.selected():
-            stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
+    def feature_flow(config: str, overrides: list[str]) -> None:
+        try:
+            for stage in run.selected():
+                stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
+        finally:
+            prefect_artifacts.publish_run(run)
 
-    feature_flow()
+    with tags(*prefect_artifacts.run_tags(run)):
+        feature_flow(run.config_id, list(run.overrides))
 
 
 def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Optional[Plan] = None,
@@ -47,6 +52,11 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
     @flow(name="twinframe-batch", flow_run_name=name, persist_result=False, validate_parameters=False,
           log_prints=False)
     def _batch() -> list[dict]:
+        rows = _rows()
+        prefect_artifacts.publish_batch(rows)
+        return rows
+
+    def _rows() -> list[Optional[dict]]:
         if plan.kind == "serial":
             rows = []
             for item in items:
@@ -77,7 +87,8 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
             todo = sorted(again)
         return rows
 
-    return _batch()
+    with tags("twinframe", "flow:batch"):
+        return _batch()
 
 
 def _run_name(item: Any, i: int) -> str:
