@@ -34,7 +34,10 @@ class PreparedCloud:
 # A cloud this many times the twin's size is the twin's size in millimetres read as metres: the commonest
 # units mistake. The band allows for the real object being up to 3x larger or smaller than the twin.
 MM_RATIO_BAND = (1000.0 / 3.0, 1000.0 * 3.0)
-MAX_NOISE_VARIATION = 0.18     # median local surface variation above this: points fill a volume, no surface
+# Median local surface variation (64 neighbours) above this: the points fill a volume, there is no surface.
+# Measured: depth captures 0.01-0.08 (real scans) up to 0.18 (a simulated capture with 6 mm noise);
+# uniform noise 0.27.
+MAX_NOISE_VARIATION = 0.22
 
 
 def check_cloud(points: np.ndarray, min_points: int, flat_tolerance_m: float,
@@ -101,7 +104,7 @@ def prepare_cloud(points: np.ndarray, voxel_m: float, min_points: int) -> Prepar
     if variation > MAX_NOISE_VARIATION:
         raise PipelineError(f"register: no object was found in the real cloud: its points fill a volume instead "
                             f"of lying on surfaces (median local surface variation {variation:.2f} > "
-                            f"{MAX_NOISE_VARIATION:.2f}; a depth capture gives under 0.12), as random noise does; "
+                            f"{MAX_NOISE_VARIATION:.2f}; depth captures, even noisy ones, measure under 0.2), as random noise does; "
                             "check that the file holds a depth capture of the object")
     down = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(work))
     down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4.0 * voxel_m, max_nn=24))
@@ -134,13 +137,15 @@ def _main_clusters(points: np.ndarray, eps_m: float, keep_fraction: float = 0.05
     return big[label]
 
 
-def _surface_variation(points: np.ndarray, k: int = 16) -> float:
-    """Median over points (N, 3) of lambda_min / sum(lambda) of their k-neighbourhood's covariance: about 0
-    on a surface, 1/3 for points spread evenly through a volume."""
+def _surface_variation(points: np.ndarray, k: int = 64, max_queries: int = 5000) -> float:
+    """Median over (at most max_queries evenly spaced) points (N, 3) of lambda_min / sum(lambda) of their
+    k-neighbourhood's covariance: near 0 on a surface, 1/3 for points spread evenly through a volume.
+    k is large so that sensor noise of a few millimetres still reads as a (rough) surface."""
     k = min(k, len(points))
     if k < 4:
         return 0.0
-    _, idx = cKDTree(points).query(points, k=k)
+    queries = points[:: max(1, len(points) // max_queries)]
+    _, idx = cKDTree(points).query(queries, k=k)
     nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
     ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb))
     return float(np.median(ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-30)))

@@ -114,3 +114,13 @@ def test_dropped_non_finite_rows_are_counted_for_the_user(cli, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "holes.npy: dropped 10 of 300 points with NaN or infinite coordinates" in r.stderr
     assert json.loads(r.stdout)["notes"] == ["holes.npy: dropped 10 of 300 points with NaN or infinite coordinates"]
+
+
+@pytest.mark.parametrize("noise_mm", [3.0, 6.0])
+def test_a_noisy_capture_is_not_taken_for_noise(noise_mm):
+    obj = shapes.make_object("mug")
+    gt = obj.features["opening"]
+    cap = CaptureConfig(resolution_px=(320, 240), seed=2, noise_m=noise_mm / 1000.0)
+    o2c = look_at_object2camera(obj, gt.feature2object, np.random.default_rng(2), cap,
+                                feature_points=feature_samples(gt.feature2object, gt.extent_m, gt.feature_type))
+    prepare_cloud(simulate_capture(obj, o2c, cap).points, 0.0025, 200)       # no "no object was found"
