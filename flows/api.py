@@ -110,7 +110,11 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
             except TwinframeError:
                 raise
             except Exception as e:              # Prefect itself failed, most often its server went away
-                prefect_lost = _without_prefect(run, e, where, notice)
+                prefect_lost = _note_prefect_failure(run, e, where, notice)
+                done = {r.name for r in run.reports if r.status in ("ran", "cached")}
+                for stage in run.selected():    # the stages Prefect did not get to run without it
+                    if stage.name not in done:
+                        run.execute_stage(stage)
             else:
                 prefect_lost = _server_gone(run, where, notice)
         else:
@@ -131,10 +135,9 @@ def status(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage:
                to_stage=to_stage).status()
 
 
-def _without_prefect(run: Run, e: Exception, where: str, notice: Callable[[str], None]) -> bool:
-    """Finish a run whose Prefect flow failed around its stages: the stages not yet done run without
-    Prefect and the run's record is kept in the store; only a stage's own error fails the run. True when
-    the Prefect server no longer answers."""
+def _note_prefect_failure(run: Run, e: Exception, where: str, notice: Callable[[str], None]) -> bool:
+    """Say (and note in the run's record) that Prefect failed around the stages, which then go on without
+    it; only a stage's own error fails the run. True when the Prefect server no longer answers."""
     from twinframe.flows.engine import prefect_env
 
     url = os.environ.get("PREFECT_API_URL", "")
@@ -147,10 +150,6 @@ def _without_prefect(run: Run, e: Exception, where: str, notice: Callable[[str],
             "store; run with --debug for Prefect's traceback")
     run.notes.append(note)
     notice(note)
-    done = {r.name for r in run.reports if r.status in ("ran", "cached")}
-    for stage in run.selected():
-        if stage.name not in done:
-            run.execute_stage(stage)
     return lost
 
 
