@@ -19,7 +19,13 @@ def add_command(sub) -> None:
     c.add_argument("--noise-mm", type=float, default=1.0, help="depth noise standard deviation (default 1 mm)")
     c.add_argument("--dropout", type=float, default=0.02, help="fraction of pixels lost at random (default 0.02)")
     c.add_argument("--outliers", type=float, default=0.02, help="outliers added, fraction of points (default 0.02)")
+    c.add_argument("--scene", action="store_true",
+                   help="a tabletop scene: the object resting on a table in a stable pose, two objects of other "
+                        "kinds beside it, a 480x480 camera 25-75 deg above the table (5%% dropout, flying pixels)")
     c.add_argument("--out", required=True, type=Path, help="where to write the cloud (.ply, .npy, .xyz or .pcd)")
+    c.add_argument("--depth-out", type=Path, default=None,
+                   help="with --scene: also write the frame as a 16-bit depth PNG (millimetres) and, beside it, "
+                        "NAME_intrinsics.json (Open3D PinholeCameraIntrinsic)")
     c.add_argument("--json", action="store_true", help="print the ground-truth frame as JSON")
     c.set_defaults(func=_simulate)
 
@@ -41,19 +47,57 @@ def _simulate(args) -> int:
         w, h = (int(x) for x in args.resolution.lower().split("x"))
     except ValueError:
         raise ConfigError(f"--resolution {args.resolution!r}: expected WIDTHxHEIGHT, e.g. 640x480") from None
-    cfg = CaptureConfig(resolution_px=(w, h), noise_m=args.noise_mm / 1000.0, dropout=args.dropout,
-                        outlier_fraction=args.outliers, seed=args.seed)
-    cloud, truth = make_demo_capture(category, feature, args.seed, cfg)
-    write_cloud(cloud.points, args.out)
-    info = {"out": str(args.out), "points": int(len(cloud.points)), "category": category, "feature": feature,
-            "seed": args.seed, "truth_frame": truth.model_dump(mode="json")}
+    if args.scene:
+        info = _scene(args, category, feature)
+        truth = None
+    else:
+        if args.depth_out is not None:
+            raise ConfigError("--depth-out needs --scene (a depth image of a tabletop scene)")
+        cfg = CaptureConfig(resolution_px=(w, h), noise_m=args.noise_mm / 1000.0, dropout=args.dropout,
+                            outlier_fraction=args.outliers, seed=args.seed)
+        cloud, truth = make_demo_capture(category, feature, args.seed, cfg)
+        write_cloud(cloud.points, args.out)
+        info = {"out": str(args.out), "points": int(len(cloud.points)), "category": category, "feature": feature,
+                "seed": args.seed, "truth_frame": truth.model_dump(mode="json")}
     if args.json:
         print(json.dumps(info, indent=1))
     else:
-        o = truth.origin
-        print(f"wrote {len(cloud.points)} points of a {category} variant to {args.out}; ground-truth "
+        o = info["truth_frame"]["origin"]
+        what = f"a {category} variant" + (f" on a table beside {' and '.join(info['distractors'])}" if truth is None else "")
+        print(f"wrote {info['points']} points of {what} to {args.out}; ground-truth "
               f"{feature} frame origin [{o[0]:+.4f}, {o[1]:+.4f}, {o[2]:+.4f}] m", file=sys.stderr)
     return 0
+
+
+def _scene(args, category: str, feature: str) -> dict:
+    from twinframe.tasks.simulate.scene import SceneConfig, make_demo_scene
+
+    if args.resolution != "640x480":
+        w, h = (int(x) for x in args.resolution.lower().split("x"))
+    else:
+        w, h = 480, 480
+    cfg = SceneConfig(resolution_px=(w, h), noise_m=args.noise_mm / 1000.0, dropout=args.dropout, seed=args.seed)
+    scene, truth = make_demo_scene(category, feature, args.seed, cfg)
+    import numpy as np
+
+    from twinframe.tasks.simulate.scene import depth_to_points
+    depth_mm = np.rint(scene.depth_m * 1000.0) / 1000.0         # as the depth image holds it: whole millimetres
+    points = np.round(depth_to_points(depth_mm, scene.K), 4)
+    write_cloud(points, args.out)
+    info = {"out": str(args.out), "points": int(len(points)), "category": category, "feature": feature,
+            "seed": args.seed, "distractors": list(scene.distractors), "truth_frame": truth.model_dump(mode="json"),
+            "table2camera": scene.table2camera.round(10).tolist()}
+    if args.depth_out is not None:
+        from twinframe.tasks.depth_image import PinholeIntrinsics, depth_png_bytes
+
+        args.depth_out.parent.mkdir(parents=True, exist_ok=True)
+        args.depth_out.write_bytes(depth_png_bytes(scene.depth_m))
+        K = scene.K
+        intr = PinholeIntrinsics(K[0, 0], K[1, 1], K[0, 2], K[1, 2], w, h)
+        intr_path = args.depth_out.with_name(args.depth_out.stem + "_intrinsics.json")
+        intr_path.write_text(json.dumps(intr.open3d_dict(), indent=1) + "\n")
+        info |= {"depth_out": str(args.depth_out), "intrinsics_out": str(intr_path), "depth_scale": 1000}
+    return info
 
 
 def write_cloud(points, path: Path) -> None:
@@ -73,6 +117,6 @@ def write_cloud(points, path: Path) -> None:
     elif suffix == ".pcd":
         import open3d as o3d
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts.astype(np.float64)))
-        o3d.io.write_point_cloud(str(path), pc)
+        o3d.io.write_point_cloud(str(path), pc, compressed=True)      # binary, LZF: scenes hold 200k points
     else:
         raise ConfigError(f"--out {path}: unknown suffix {suffix!r}; use .ply, .npy, .xyz or .pcd")

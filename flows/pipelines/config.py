@@ -11,7 +11,16 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Optional, Union
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, create_model, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from twinframe.core.errors import ConfigError
 
@@ -34,10 +43,64 @@ class PrefectConfig(BaseModel):
     port: int = Field(4200, ge=1024, le=65535)
 
 
+class CameraIntrinsics(BaseModel):
+    """A pinhole depth camera: focal lengths and principal point in pixels, the image size in pixels."""
+
+    model_config = FROZEN
+    fx: float = Field(..., gt=0.0)
+    fy: float = Field(..., gt=0.0)
+    cx: float
+    cy: float
+    width: int = Field(..., ge=1)
+    height: int = Field(..., ge=1)
+
+
+class PickPoint(BaseModel):
+    model_config = FROZEN
+    point: tuple[float, float, float]          # metres, in the cloud's coordinates: the object nearest to it
+
+
+class PickBox(BaseModel):
+    model_config = FROZEN
+    box: tuple[int, int, int, int]             # u0, v0, u1, v1 pixels of the depth/colour image
+
+    @field_validator("box")
+    @classmethod
+    def _ordered(cls, v):
+        if not (v[2] > v[0] and v[3] > v[1]):
+            raise ValueError(f"expected u0 < u1 and v0 < v1 (pixels), got {list(v)}")
+        return v
+
+
 class RealObject(BaseModel):
     model_config = FROZEN
-    point_cloud: Path
+    point_cloud: Optional[Path] = None
     sensor_pose: Optional[list[list[float]]] = None   # (4, 4) camera2world; None: cloud is in the sensor frame
+    # A depth camera's frame instead of a cloud (tasks/depth_image.py); see docs/design.md, Inputs.
+    depth: Optional[Path] = None                       # 16-bit PNG, depth_scale units per metre, 0 = no return
+    color: Optional[Path] = None                       # optional colour image of the same size
+    intrinsics: Optional[Union[CameraIntrinsics, Path]] = None   # inline, or an Open3D PinholeCameraIntrinsic JSON
+    depth_scale: float = Field(1000.0, gt=0.0)
+    depth_trunc_m: float = Field(3.0, gt=0.0)          # returns farther than this are dropped
+    # Which object of a scene is the task's (tasks/isolate.py): auto = the best match to the twin.
+    pick: Union[Literal["auto", "largest", "nearest"], PickPoint, PickBox] = "auto"
+
+    @model_validator(mode="after")
+    def _one_capture(self):
+        if (self.point_cloud is None) == (self.depth is None):
+            got = "both" if self.depth is not None else "neither"
+            raise ValueError(f"give exactly one of real_object.point_cloud (a PLY, PCD, XYZ or NPY file) and "
+                             f"real_object.depth (a 16-bit depth PNG), got {got}")
+        if self.depth is not None and self.intrinsics is None:
+            raise ValueError("real_object.intrinsics is missing: a depth image needs the camera's fx, fy, cx, cy, "
+                             "width, height (inline) or the JSON file Open3D's PinholeCameraIntrinsic writes")
+        if self.color is not None and self.depth is None:
+            raise ValueError("real_object.color is given without real_object.depth; a colour image goes with "
+                             "the depth image it is registered to")
+        if isinstance(self.pick, PickBox) and self.intrinsics is None:
+            raise ValueError("real_object.pick: box needs real_object.intrinsics (the pixels of which image?); "
+                             "give the intrinsics, or pick by point [x, y, z]")
+        return self
 
     @field_validator("sensor_pose")
     @classmethod

@@ -13,6 +13,7 @@ from twinframe.core.artifacts import (
     ModelLog,
     Picture,
     Pictures,
+    PointCloud,
     Scores,
     TaskSpec,
     TwinFeature,
@@ -22,12 +23,14 @@ from twinframe.flows.engine.runner import FlowDef
 from twinframe.flows.engine.stage import Stage
 from twinframe.flows.engine.store import ArtifactStore
 from twinframe.flows.pipelines import slots as backends
+from twinframe.flows.pipelines.capture_input import pick_of, read_capture
 from twinframe.flows.pipelines.common import dispatch_stage, dispatch_summary
 from twinframe.flows.pipelines.config import RealObject, arm_config_model
 from twinframe.flows.pipelines.modellog import with_log
 from twinframe.tasks import detect as detect_mod
 from twinframe.tasks import frame as frame_mod
 from twinframe.tasks import interpret as interpret_mod
+from twinframe.tasks import isolate as isolate_mod
 from twinframe.tasks import motion as motion_mod
 from twinframe.tasks import reconstruct as reconstruct_mod
 from twinframe.tasks import score as score_mod
@@ -112,17 +115,34 @@ RECONSTRUCT = Stage(
     doc="chosen image + mask -> twin mesh with the feature labelled, feature points (twin frame)")
 
 
+def _run_isolate(inputs, cfg, backend, run_cfg):
+    from twinframe.tasks.pictures.scene import isolation_picture
+
+    ro = run_cfg.real_object
+    obj, iso = isolate_mod.isolate(inputs["input.cloud"], inputs["reconstruct.twin_feature"], inputs["input.camera"],
+                                   pick_of(ro), cfg, ro.sensor_pose)
+    return {"object": obj, "isolation": iso, "picture": isolation_picture(iso, ro.sensor_pose)}
+
+
+ISOLATE = Stage(
+    name="isolate", run=_run_isolate,
+    outputs={"object": PointCloud, "isolation": isolate_mod.Isolation, "picture": Picture},
+    inputs=("input.cloud", "input.camera", "reconstruct.twin_feature"), config=isolate_mod.IsolateConfig,
+    reads=("real_object.pick", "real_object.sensor_pose"),
+    doc="real cloud or scene -> the task's object (support plane removed, objects clustered, the twin's match chosen)")
+
+
 def _run_register(inputs, cfg, backend, run_cfg):
     pose = run_cfg.real_object.sensor_pose
     if pose is not None:
         cfg = cfg.model_copy(update={"sensor2cloud": tuple(tuple(r) for r in pose)})
-    reg = register_mod.register(inputs["reconstruct.twin_feature"], inputs["input.cloud"], cfg)
+    reg = register_mod.register(inputs["reconstruct.twin_feature"], inputs["isolate.object"], cfg)
     return {"registration": reg}
 
 
 REGISTER = Stage(
     name="register", run=_run_register, outputs={"registration": register_mod.Registration},
-    inputs=("reconstruct.twin_feature", "input.cloud"), config=register_mod.RegisterConfig,
+    inputs=("reconstruct.twin_feature", "isolate.object"), config=register_mod.RegisterConfig,
     reads=("real_object.sensor_pose",),
     doc="twin + real cloud -> twin2cloud transforms, fitness, RMSE, the labelled real cloud")
 
@@ -151,9 +171,9 @@ def _feature_ingest(cfg, store: ArtifactStore) -> dict[str, str]:
     """The real object's capture, read once per run and stored as a PointCloud artifact."""
     if cfg.real_object is None:
         return {}
-    from twinframe.tasks.cloud_io import load_point_cloud
-    cloud, _dropped = load_point_cloud(cfg.real_object.point_cloud)
-    return {"input.cloud": store.put_artifact(cloud, meta={"stage": "input", "output": "cloud"})}
+    cloud, camera = read_capture(cfg.real_object)
+    return {"input.cloud": store.put_artifact(cloud, meta={"stage": "input", "output": "cloud"}),
+            "input.camera": store.put_artifact(camera, meta={"stage": "input", "output": "camera"})}
 
 
 def _feature_summary(cfg, get: Callable[[str], Any]) -> dict:
@@ -172,11 +192,12 @@ def _feature_summary(cfg, get: Callable[[str], Any]) -> dict:
 
 FEATURE = FlowDef(
     name="feature",
-    stages=(INTERPRET, TWIN, DETECT, SEGMENT, SCORE, RECONSTRUCT, REGISTER, FRAME, dispatch_stage("frame.frame", _run_frame_dispatch)),
+    stages=(INTERPRET, TWIN, DETECT, SEGMENT, SCORE, RECONSTRUCT, ISOLATE, REGISTER, FRAME, dispatch_stage("frame.frame", _run_frame_dispatch)),
     slots=backends.FEATURE_SLOTS,
     ingest=_feature_ingest,
     summarize=_feature_summary,
     extra_fields={"real_object": (Optional[RealObject], None), "arm": (Optional[arm_config_model()], None)},
-    input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres)"},
+    input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres) or real_object.depth",
+                 "input.camera": "real_object.point_cloud or real_object.depth"},
 )
 

@@ -68,7 +68,7 @@ def test_missing_capture_is_a_config_error_naming_the_file(store, tmp_path):
 def test_no_capture_is_a_config_error_before_anything_runs(store, tmp_path):
     cfg = tmp_path / "run.yaml"
     cfg.write_text("flow: feature\ntask: please put a nail in the wall\n")
-    with pytest.raises(ConfigError, match="register needs real_object.point_cloud"):
+    with pytest.raises(ConfigError, match="isolate needs real_object.point_cloud"):
         api.execute(api.load(cfg), store=store, use_prefect=False)
     assert not any(store.objects.iterdir())
 

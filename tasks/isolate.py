@@ -1,0 +1,431 @@
+"""isolate: the task's object out of a tabletop scene: support plane removed, the rest split into objects, one chosen.
+
+Steps: voxel-downsample; RANSAC for the dominant plane; it is a *support* only when the points off it
+lie on the sensor's side and the plane reaches past them on every side (a table under objects; a
+plate's floor or a knife's blade is not); the points above it are split into objects by Euclidean
+clustering (DBSCAN-like: isolated points dropped, then connected components at cluster_gap_m); the
+object is the cluster whose shape best matches the twin (its footprint and height against the
+twin's resting poses, then a quick registration of the twin onto the closest candidates), or the
+one `pick` names. A cloud without a support plane (an isolated object) passes through unchanged.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal, Optional
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from twinframe.core import codec
+from twinframe.core.artifacts import Artifact, JsonArtifact, PointCloud, TwinFeature, register_type
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.core.geometry import basis_across, frame_from_axes
+from twinframe.core.lazy import lazy_import
+
+o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
+trimesh = lazy_import("trimesh")
+
+
+class IsolateConfig(BaseModel):
+    """Settings of the isolate stage; distances in metres of the real cloud."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    voxel_size_m: float = Field(0.004, gt=0.0)        # working resolution of plane fit and clustering
+    plane_distance_m: float = Field(0.004, gt=0.0)    # RANSAC inlier band; points within it belong to the plane
+    min_plane_share: float = Field(0.2, gt=0.0, le=1.0)  # a support plane holds at least this share of points
+    support_margin_m: float = Field(0.01, ge=0.0)     # the plane must reach this far past the objects on every side
+    cluster_gap_m: float = Field(0.012, gt=0.0)       # points closer than this belong to one object
+    min_object_size_m: float = Field(0.02, gt=0.0)    # smaller clusters are specks, not objects
+    min_object_share: float = Field(0.01, gt=0.0, lt=1.0)  # ... and so are clusters with fewer of the points above
+    min_match: float = Field(0.25, ge=0.0, le=1.0)    # best match below this: the tool is not in view (error)
+    ambiguity_ratio: float = Field(0.8, gt=0.0, le=1.0)  # runner-up at or above this share of the best: error
+    n_registered: int = Field(3, ge=0)               # candidates checked by a quick registration of the twin
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Pick:
+    """How to choose the object: auto (best match to the twin), largest, nearest (to the sensor), the object
+    nearest a point (3,) in the cloud's coordinates, or the one most inside a pixel box (u0, v0, u1, v1)."""
+
+    kind: Literal["auto", "largest", "nearest", "point", "box"] = "auto"
+    point: Optional[tuple[float, float, float]] = None
+    box: Optional[tuple[int, int, int, int]] = None
+
+    def describe(self) -> str:
+        if self.kind == "point":
+            return f"point {list(self.point)}"
+        return f"box {list(self.box)}" if self.kind == "box" else self.kind
+
+
+class CameraInfo(JsonArtifact):
+    """What is known of the camera that made the capture: the kind of input and its pinhole intrinsics
+    (fx, fy, cx, cy, width, height in pixels) when given."""
+
+    type_name: ClassVar[str] = "camerainfo"
+    source: Literal["point_cloud", "depth_image"]
+    intrinsics: Optional[tuple[float, float, float, float, int, int]] = None
+
+
+@dataclass(frozen=True)
+class Isolation(Artifact):
+    """What isolate saw and chose. support: the plane (normal toward the sensor, offset: n . x + d = 0) and
+    table2cloud (4, 4), a frame on it under the chosen object (z up, out of the table); clusters: one
+    summary each (id, points, centroid, footprint and height, scores); scene: the working cloud with
+    labels (0 plane, k >= 1 cluster k, -1 neither)."""
+
+    type_name: ClassVar[str] = "isolation"
+    summary: dict
+    scene: PointCloud
+
+    def parts(self) -> dict[str, bytes]:
+        return {"isolation.json": codec.json_bytes(self.summary), "scene.ply": self.scene.ply()}
+
+    @classmethod
+    def from_parts(cls, parts: dict[str, bytes]) -> "Isolation":
+        return cls(codec.json_load(parts["isolation.json"]), PointCloud.from_ply(parts["scene.ply"]))
+
+
+register_type(CameraInfo)
+register_type(Isolation)
+
+
+def isolate(cloud: PointCloud, twin: TwinFeature, camera: CameraInfo, pick: Pick, cfg: IsolateConfig,
+            sensor2cloud: Optional[np.ndarray] = None) -> tuple[PointCloud, Isolation]:
+    """(object cloud, isolation): the points of the task's object in `cloud` (cloud coordinates; the sensor
+    at sensor2cloud (4, 4), identity when None), and what was seen. Without a support plane the cloud
+    passes through unchanged. Raises PipelineError when no object matches the twin or two match
+    equally, ConfigError when a pick names no object."""
+    S = np.eye(4) if sensor2cloud is None else np.asarray(sensor2cloud, np.float64)
+    eye = S[:3, 3]
+    full = np.asarray(cloud.points, np.float64)
+    full = full[np.isfinite(full).all(axis=1)]
+    work = _downsample(full, cfg.voxel_size_m)
+    labels = -np.ones(len(work), np.int64)
+    plane = _dominant_plane(work, eye, cfg) if len(work) >= 50 else None
+    clusters: list[dict] = []
+    if plane is not None:
+        n, d, on_plane, above = plane
+        labels[on_plane] = 0
+        labels[above] = _clusters(work, above, cfg)
+        clusters = _describe(work, labels, n, d, eye, cfg)
+        if not any(_surrounds(work, on_plane, labels == c["id"], n, cfg.support_margin_m) for c in clusters):
+            plane, clusters = None, []          # a face of the object itself (a plate's floor, a blade), not a table
+    if plane is None:
+        labels[:] = -1
+        summary = {"support": None, "clusters": [], "chosen": None, "pick": pick.describe(), "passthrough": True,
+                   "reason": "no support plane under the points: an isolated object, passed through unchanged"}
+        return cloud, Isolation(summary, PointCloud(work, labels=labels.astype(np.int32)))
+    chosen, method = _choose(clusters, work, labels, twin, camera, pick, S, cfg)
+    table2cloud = _table_frame(n, d, clusters[chosen])
+    keep = _full_points_of(full, work, labels, clusters[chosen]["id"], n, d, cfg)
+    summary = {"support": {"normal": [float(v) for v in n], "offset_m": float(d), "points": int(on_plane.sum()),
+                           "table2cloud": np.round(table2cloud, 10).tolist()},
+               "clusters": [_jsonable(c) for c in clusters], "chosen": int(clusters[chosen]["id"]),
+               "pick": pick.describe(), "method": method, "passthrough": False,
+               "reason": f"object {clusters[chosen]['id']} of {len(clusters)} chosen by {method}"}
+    obj = PointCloud(full[keep], None, None if cloud.colors is None else _colors_of(cloud, keep))
+    return obj, Isolation(summary, PointCloud(work, labels=labels.astype(np.int32)))
+
+
+# ---------------------------------------------------------------- plane and clusters
+
+def _downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    return np.asarray(pcd.voxel_down_sample(voxel_m).points, np.float64).copy()
+
+
+def _dominant_plane(work: np.ndarray, eye: np.ndarray, cfg: IsolateConfig):
+    """(normal toward the sensor, offset, on-plane mask, above-plane mask) of the dominant plane (RANSAC) when
+    it holds min_plane_share of the points and some stand above it, else None."""
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(work))
+    o3d.utility.random.seed(cfg.seed)
+    (a, b, c, d), inliers = pcd.segment_plane(cfg.plane_distance_m, 3, 500)
+    if len(inliers) < cfg.min_plane_share * len(work):
+        return None
+    n = np.array([a, b, c], np.float64)
+    scale = np.linalg.norm(n)
+    n, d = n / scale, d / scale
+    if n @ eye + d < 0:                          # the normal points to the sensor's side
+        n, d = -n, -d
+    dist = work @ n + d
+    on_plane = np.abs(dist) <= cfg.plane_distance_m
+    above = dist > cfg.plane_distance_m
+    if above.sum() < 20:
+        return None
+    return n, d, on_plane, above
+
+
+def _surrounds(work: np.ndarray, on_plane: np.ndarray, obj: np.ndarray, n: np.ndarray, margin: float) -> bool:
+    """True when plane points lie past the object's footprint (along its own principal axes) on all four sides:
+    the plane is a support under it, not a face of it."""
+    e1, e2 = basis_across(n)
+    uv_obj = np.stack([work[obj] @ e1, work[obj] @ e2], 1)
+    uv_plane = np.stack([work[on_plane] @ e1, work[on_plane] @ e2], 1)
+    c = uv_obj.mean(0)
+    _, vecs = np.linalg.eigh(np.cov((uv_obj - c).T))
+    a_obj, a_pl = (uv_obj - c) @ vecs, (uv_plane - c) @ vecs
+    lo, hi = np.percentile(a_obj, 2, axis=0), np.percentile(a_obj, 98, axis=0)
+    need = 10
+    for k in (0, 1):
+        o = 1 - k
+        band = (a_pl[:, o] >= lo[o]) & (a_pl[:, o] <= hi[o])
+        if (band & (a_pl[:, k] < lo[k] - margin)).sum() < need or (band & (a_pl[:, k] > hi[k] + margin)).sum() < need:
+            return False
+    return True
+
+
+def _clusters(work: np.ndarray, above: np.ndarray, cfg: IsolateConfig) -> np.ndarray:
+    """(M,) cluster id per above-plane point: 1, 2, ... by size, -1 for isolated points (DBSCAN-like)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pts = work[above]
+    tree = cKDTree(pts)
+    neighbours = np.asarray([len(x) for x in tree.query_ball_point(pts, cfg.cluster_gap_m / 2.0, workers=-1)])
+    core = neighbours >= 4                       # flying pixels and specks have almost no neighbours
+    idx = np.flatnonzero(core)
+    out = -np.ones(len(pts), np.int64)
+    if len(idx) == 0:
+        return out
+    pairs = cKDTree(pts[idx]).query_pairs(cfg.cluster_gap_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(idx), len(idx)))
+    _, comp = connected_components(graph, directed=False)
+    order = np.argsort(-np.bincount(comp), kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    out[idx] = rank[comp] + 1
+    return out
+
+
+def _describe(work: np.ndarray, labels: np.ndarray, n: np.ndarray, d: float, eye: np.ndarray,
+              cfg: IsolateConfig) -> list[dict]:
+    """One summary per object-sized cluster: id, points, centroid, footprint (long, short) and height (m)."""
+    e1, e2 = basis_across(n)
+    n_above = max(int((labels > 0).sum()), 1)
+    out = []
+    for k in range(1, int(labels.max()) + 1 if len(labels) and labels.max() > 0 else 1):
+        sel = labels == k
+        pts = work[sel]
+        if len(pts) < max(10, cfg.min_object_share * n_above):
+            labels[sel] = -1
+            continue
+        uv = np.stack([pts @ e1, pts @ e2], 1)
+        uv -= uv.mean(0)
+        _, vecs = np.linalg.eigh(np.cov(uv.T))
+        span = np.percentile(uv @ vecs, 98, axis=0) - np.percentile(uv @ vecs, 2, axis=0)
+        height = float(np.percentile(pts @ n + d, 98))
+        long_, short = float(span.max()), float(span.min())
+        if max(long_, height) < cfg.min_object_size_m:
+            labels[sel] = -1
+            continue
+        axis2 = vecs[:, int(np.argmax(span))]
+        centroid = pts.mean(0)
+        out.append({"id": k, "points": int(len(pts)), "centroid": centroid, "footprint_m": (long_, short),
+                    "height_m": max(height, 0.0), "long_axis": axis2[0] * e1 + axis2[1] * e2,
+                    "distance_m": float(np.linalg.norm(centroid - eye))})
+    return out
+
+
+# ---------------------------------------------------------------- choosing the object
+
+def _choose(clusters, work, labels, twin, camera, pick: Pick, S, cfg) -> tuple[int, str]:
+    """Index into clusters of the object, and how it was chosen."""
+    if pick.kind == "largest":
+        return int(np.argmax([c["points"] for c in clusters])), "largest"
+    if pick.kind == "nearest":
+        return int(np.argmin([c["distance_m"] for c in clusters])), "nearest (to the sensor)"
+    if pick.kind == "point":
+        p = np.asarray(pick.point, np.float64)
+        gaps = [float(np.min(np.linalg.norm(work[labels == c["id"]] - p, axis=1))) for c in clusters]
+        best = int(np.argmin(gaps))
+        if gaps[best] > 0.05:
+            raise ConfigError(f"isolate: real_object.pick point {list(pick.point)} is {gaps[best] * 100:.1f} cm from "
+                              f"the nearest object (expected within 5 cm); {_seen(clusters)}; give a point on the object")
+        return best, f"point {list(pick.point)}"
+    if pick.kind == "box":
+        return _pick_box(clusters, work, labels, camera, pick, S)
+    return _match(clusters, work, labels, twin, cfg)
+
+
+def _pick_box(clusters, work, labels, camera: CameraInfo, pick: Pick, S) -> tuple[int, str]:
+    if camera.intrinsics is None:
+        raise ConfigError("isolate: real_object.pick box needs real_object.intrinsics to know the pixels; give them, "
+                          "or pick by point [x, y, z]")
+    fx, fy, cx, cy, _, _ = camera.intrinsics
+    u0, v0, u1, v1 = pick.box
+    inv = np.linalg.inv(S)
+    shares = []
+    for c in clusters:
+        p = work[labels == c["id"]] @ inv[:3, :3].T + inv[:3, 3]
+        z = np.maximum(p[:, 2], 1e-9)
+        u, v = fx * p[:, 0] / z + cx, fy * p[:, 1] / z + cy
+        shares.append(float(np.mean((u >= u0) & (u < u1) & (v >= v0) & (v < v1) & (p[:, 2] > 0))))
+    best = int(np.argmax(shares))
+    if shares[best] < 0.3:
+        raise ConfigError(f"isolate: real_object.pick box {list(pick.box)} holds at most {shares[best]:.0%} of any "
+                          f"object (expected 30% or more); {_seen(clusters)}; draw the box around the tool")
+    return best, f"box {list(pick.box)}"
+
+
+def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig) -> tuple[int, str]:
+    """The cluster whose shape best matches the twin: footprint and height against the twin's resting poses
+    (size and elongation), then a quick registration of the twin onto the best and on any candidate of at
+    least half its shape score (at most n_registered)."""
+    poses = _resting_dims(np.asarray(twin.mesh.vertices, np.float64), np.asarray(twin.mesh.faces, np.int64),
+                          cfg.seed)
+    for c in clusters:
+        c["shape_score"] = _shape_score(c, poses)
+        c["score"] = c["shape_score"]
+    order = sorted(range(len(clusters)), key=lambda i: -clusters[i]["shape_score"])
+    check = [i for i in order[:max(cfg.n_registered, 1)]
+             if clusters[i]["shape_score"] >= 0.5 * clusters[order[0]]["shape_score"]]
+    if cfg.n_registered > 0:
+        fitter = _QuickFit(twin, cfg)
+        for i in check:
+            c = clusters[i]
+            c["fit_score"] = fitter(work[labels == c["id"]])
+            c["score"] = float(c["shape_score"] * c["fit_score"])
+    ranked = sorted(range(len(clusters)), key=lambda i: -clusters[i]["score"])
+    best = ranked[0]
+    top = clusters[best]["score"]
+    if top < cfg.min_match:
+        raise PipelineError(f"isolate: no object in the scene matches the twin (best score {top:.2f} < min_match "
+                            f"{cfg.min_match:.2f}); {_seen(clusters)}; check that the tool named in the task is in "
+                            f"view, or choose it with real_object.pick: largest | nearest | {{point: [x, y, z]}} | "
+                            f"{{box: [u0, v0, u1, v1]}}")
+    if len(ranked) > 1 and clusters[ranked[1]]["score"] >= cfg.ambiguity_ratio * top:
+        a, b = clusters[best], clusters[ranked[1]]
+        raise PipelineError(f"isolate: two objects match the twin about equally (object {a['id']} score "
+                            f"{a['score']:.2f}, object {b['id']} score {b['score']:.2f}; a choice needs the runner-up "
+                            f"below {cfg.ambiguity_ratio:.0%} of the best); {_seen(clusters)}; choose with "
+                            f"real_object.pick: {{point: [x, y, z]}} (a point on the tool, cloud coordinates) or "
+                            f"{{box: [u0, v0, u1, v1]}} (pixels), or largest | nearest")
+    return best, "shape match to the twin"
+
+
+class _QuickFit:
+    """fitness x coverage of a quick, coarse registration of the twin onto one cluster (0 when it fails); the
+    twin is sampled once for all clusters."""
+
+    def __init__(self, twin: TwinFeature, cfg: IsolateConfig):
+        from twinframe.tasks.register.stage import RegisterConfig
+        from twinframe.tasks.register.twin import sample_twin
+
+        self.vox = max(cfg.voxel_size_m, 0.005)
+        self.cfg = RegisterConfig(voxel_size_m=self.vox, n_views=12, n_rolls=4, n_candidates=2, n_finalists=1,
+                                  local_refine=False, min_points=50, seed=cfg.seed)
+        self.tw = sample_twin(twin, self.vox, cfg.seed, max_points=3000)
+
+    def __call__(self, points: np.ndarray) -> float:
+        from twinframe.tasks.register.align import Side, agreement
+        from twinframe.tasks.register.default import align_default
+        from twinframe.tasks.register.prep import prepare_cloud
+
+        try:
+            prepared = prepare_cloud(points, self.vox, self.cfg.min_points)
+        except PipelineError:
+            return 0.0
+        if len(prepared.points) < 30:
+            return 0.0
+        pose, _ = align_default(self.tw, prepared, np.eye(4), 0.0, self.cfg, [])
+        fit, cover, _ = (float(a[0]) for a in agreement(pose, Side(self.tw.points, self.tw.normals, self.tw.tree),
+                                                       self.tw.scene, Side(prepared.points, prepared.normals,
+                                                                           prepared.tree), 1.5 * self.vox))
+        return float(np.clip(fit * cover, 0.0, 1.0))
+
+
+def _resting_dims(vertices: np.ndarray, faces: np.ndarray, seed: int = 0) -> list[np.ndarray]:
+    """(footprint long, footprint short, height) in metres of the twin resting in each of its likelier stable
+    poses, measured as the clusters are: spans along the footprint's principal axes, 2nd to 98th percentile."""
+    from twinframe.core.geometry import look_rotation
+    from twinframe.tasks.shapes.stable import stable_faces
+
+    tm = trimesh.Trimesh(vertices, faces, process=False)
+    pts = np.asarray(trimesh.sample.sample_surface(tm, 4000, seed=seed)[0], np.float64)
+    normals, probs = stable_faces(vertices, faces)
+    out = []
+    for k in np.argsort(-probs)[:24]:
+        if (probs[k] < 0.01 and out) or len(out) == 8:
+            break
+        R = look_rotation(normals[k], (1.0, 0.0, 0.0) if abs(normals[k][0]) < 0.9 else (0.0, 1.0, 0.0))
+        q = pts @ R.T                             # z along the resting face's outward normal (down)
+        uv = q[:, :2] - q[:, :2].mean(0)
+        _, vecs = np.linalg.eigh(np.cov(uv.T))
+        span = np.percentile(uv @ vecs, 98, axis=0) - np.percentile(uv @ vecs, 2, axis=0)
+        height = float(q[:, 2].max() - np.percentile(q[:, 2], 2))
+        dims = np.array([span.max(), span.min(), height])
+        if not any(np.all(np.abs(np.log(dims / o)) < 0.1) for o in out):
+            out.append(dims)
+    return out
+
+
+def _shape_score(cluster: dict, poses: list[np.ndarray]) -> float:
+    """1 for a cluster of the twin's proportions in one of its resting poses at a plausible scale, toward 0
+    otherwise. The visible height of a low object is noisy, so it weighs half."""
+    seen = np.array([*cluster["footprint_m"], max(cluster["height_m"], 0.005)])
+    best = 0.0
+    for dims in poses:
+        r = np.log(seen / np.maximum(dims, 0.005))
+        w = np.array([1.0, 1.0, 0.5])
+        s = float(np.sum(w * r) / w.sum())                      # log of the fitted scale
+        shape = float(np.sqrt(np.sum(w * (r - s) ** 2) / w.sum()))
+        scale_pen = max(0.0, abs(s) - np.log(1.6))
+        best = max(best, float(np.exp(-(shape / 0.3) ** 2 - (scale_pen / 0.3) ** 2)))
+    return best
+
+
+def _seen(clusters: list[dict]) -> str:
+    parts = []
+    for c in clusters[:6]:
+        fp = c["footprint_m"]
+        score = f", score {c['score']:.2f}" if "score" in c else ""
+        parts.append(f"object {c['id']}: {fp[0] * 100:.0f} x {fp[1] * 100:.0f} cm, {c['height_m'] * 100:.0f} cm high, "
+                     f"{c['distance_m']:.2f} m away{score}")
+    more = f" and {len(clusters) - 6} more" if len(clusters) > 6 else ""
+    return f"saw {len(clusters)} object{'s' if len(clusters) != 1 else ''} on the support plane ({'; '.join(parts)}{more})"
+
+
+# ---------------------------------------------------------------- outputs
+
+def _table_frame(n: np.ndarray, d: float, cluster: dict) -> np.ndarray:
+    """(4, 4) table2cloud: origin under the object's centroid on the plane, z up (toward the sensor's side),
+    x along the object's footprint."""
+    c = np.asarray(cluster["centroid"], np.float64)
+    origin = c - (c @ n + d) * n
+    return frame_from_axes(origin, n, cluster["long_axis"], z_is_unit=True)
+
+
+def _full_points_of(full, work, labels, cid, n, d, cfg) -> np.ndarray:
+    """(N,) bool over the full-resolution cloud: above the plane band and within a voxel of the cluster."""
+    from scipy.spatial import cKDTree
+
+    sel = labels == cid
+    near = np.flatnonzero((full @ n + d) > cfg.plane_distance_m)
+    dist, _ = cKDTree(work[sel]).query(full[near], distance_upper_bound=1.5 * cfg.voxel_size_m, workers=-1)
+    keep = np.zeros(len(full), bool)
+    keep[near[np.isfinite(dist)]] = True
+    return keep
+
+
+def _colors_of(cloud: PointCloud, keep: np.ndarray) -> Optional[np.ndarray]:
+    pts = np.asarray(cloud.points, np.float64)
+    finite = np.isfinite(pts).all(axis=1)
+    return np.asarray(cloud.colors)[finite][keep]
+
+
+def _jsonable(c: dict[str, Any]) -> dict:
+    out = {}
+    for k, v in c.items():
+        if k == "long_axis":
+            continue
+        if isinstance(v, np.ndarray):
+            out[k] = [round(float(x), 6) for x in v]
+        elif isinstance(v, tuple):
+            out[k] = [round(float(x), 6) for x in v]
+        elif isinstance(v, float):
+            out[k] = round(v, 6)
+        else:
+            out[k] = v
+    return out
