@@ -1,0 +1,153 @@
+"""isolate: the support plane out, the scene split into objects, the task's object kept (or a refusal that says why)."""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from twinframe.core.artifacts import PointCloud
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.tasks.isolate import CameraInfo, IsolateConfig, Pick, isolate
+from twinframe.tasks.shapes import catalog as shapes
+from twinframe.tasks.shapes.stable import stable_faces
+from twinframe.tasks.simulate.capture import (
+    CaptureConfig,
+    feature_samples,
+    look_at_object2camera,
+    simulate_capture,
+    twin_feature_from_shape,
+)
+from twinframe.tasks.simulate.scene import SceneConfig, simulate_scene
+
+CFG = IsolateConfig()
+NO_CAMERA = CameraInfo(source="point_cloud")
+
+
+@lru_cache(maxsize=4)
+def twin(category: str, feature: str):
+    return twin_feature_from_shape(shapes.make_object(category), feature)
+
+
+@lru_cache(maxsize=8)
+def scene(tool: str, feature: str, others: tuple[str, ...], seed: int):
+    """A tabletop scene of a variant of `tool` with variants of `others` beside it (320x320 to stay quick)."""
+    rng = np.random.default_rng(seed)
+    obj = shapes.make_object(tool, shapes.sample_params(tool, rng, (0.9, 1.1), 0.15))
+    gt = obj.features[feature]
+    distractors = [(k, shapes.make_object(k, shapes.sample_params(k, rng, (0.9, 1.1), 0.15))) for k in others]
+    return simulate_scene(obj, feature_samples(gt.feature2object, gt.extent_m, gt.feature_type), distractors,
+                          SceneConfig(resolution_px=(320, 320), seed=seed))
+
+
+def _object_share(obj: PointCloud, sc) -> tuple[float, float]:
+    """(share of the kept points on the tool, share of the tool's pixels kept)."""
+    K = sc.K
+    p = obj.points
+    u = np.rint(K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]).astype(int)
+    v = np.rint(K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]).astype(int)
+    on_tool = sc.part[v, u] == 1
+    return float(on_tool.mean()), float(on_tool.sum() / (sc.part == 1).sum())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("tool,feature,others,seed", [
+    ("hammer", "striking_face", ("mug", "salt_shaker"), 0),
+    ("mug", "opening", ("screwdriver", "power_drill"), 1),
+    ("screwdriver", "tip", ("bowl", "salt_shaker"), 2),
+])
+def test_scene_gives_the_tool_and_the_table(tool, feature, others, seed):
+    sc = scene(tool, feature, others, seed)
+    pts, _ = sc.cloud()
+    obj, iso = isolate(PointCloud(pts), twin(tool, feature), NO_CAMERA, Pick(), CFG)
+    precision, recall = _object_share(obj, sc)
+    assert precision > 0.97 and recall > 0.85, (precision, recall, iso.summary["clusters"])
+    assert iso.summary["method"] == "shape match to the twin" and not iso.summary["passthrough"]
+    up = np.asarray(iso.summary["support"]["normal"])
+    assert np.degrees(np.arccos(np.clip(up @ sc.table2camera[:3, 2], -1, 1))) < 1.0     # the table's own up
+    table2cloud = np.asarray(iso.summary["support"]["table2cloud"])
+    assert abs(table2cloud[:3, 3] @ sc.table2camera[:3, 2] - sc.table2camera[:3, 3] @ sc.table2camera[:3, 2]) < 0.002
+    assert set(np.unique(iso.scene.labels)) >= {0, iso.summary["chosen"]}
+
+
+def test_every_pick_names_its_object():
+    sc = scene("hammer", "striking_face", ("mug", "salt_shaker"), 0)
+    pts, part = sc.cloud()
+    cloud = PointCloud(pts)
+    tool_centre = pts[part == 1].mean(0)
+    obj, _ = isolate(cloud, twin("hammer", "striking_face"), NO_CAMERA, Pick("point", point=tuple(tool_centre)), CFG)
+    assert _object_share(obj, sc)[0] > 0.97
+    K = sc.K
+    on = pts[part == 1]
+    u, v = K[0, 0] * on[:, 0] / on[:, 2] + K[0, 2], K[1, 1] * on[:, 1] / on[:, 2] + K[1, 2]
+    box = (int(u.min()) - 2, int(v.min()) - 2, int(u.max()) + 2, int(v.max()) + 2)
+    camera = CameraInfo(source="depth_image", intrinsics=(K[0, 0], K[1, 1], K[0, 2], K[1, 2], 320, 320))
+    obj, iso = isolate(cloud, twin("hammer", "striking_face"), camera, Pick("box", box=box), CFG)
+    assert _object_share(obj, sc)[0] > 0.97 and iso.summary["pick"] == f"box {list(box)}"
+    _, iso = isolate(cloud, twin("hammer", "striking_face"), NO_CAMERA, Pick("largest"), CFG)
+    sizes = {c["id"]: c["points"] for c in iso.summary["clusters"]}
+    assert iso.summary["chosen"] == max(sizes, key=sizes.get)
+    _, iso = isolate(cloud, twin("hammer", "striking_face"), NO_CAMERA, Pick("nearest"), CFG)
+    dist = {c["id"]: c["distance_m"] for c in iso.summary["clusters"]}
+    assert iso.summary["chosen"] == min(dist, key=dist.get)
+
+
+def test_a_point_off_every_object_is_refused_with_what_was_seen():
+    sc = scene("hammer", "striking_face", ("mug", "salt_shaker"), 0)
+    pts, _ = sc.cloud()
+    with pytest.raises(ConfigError, match=r"pick point .* cm from the nearest object .* saw \d objects"):
+        isolate(PointCloud(pts), twin("hammer", "striking_face"), NO_CAMERA, Pick("point", point=(5.0, 5.0, 5.0)), CFG)
+
+
+def test_tool_not_in_view_is_refused_with_sizes_scores_and_pick():
+    sc = scene("mug", "opening", ("bowl", "salt_shaker"), 3)          # the mug is removed below: a scene without it
+    pts, part = sc.cloud()
+    with pytest.raises(PipelineError, match=r"no object in the scene matches the twin .* saw \d objects .* cm .*score"
+                                            r".*real_object.pick: largest"):
+        isolate(PointCloud(pts[part != 1]), twin("hammer", "striking_face"), NO_CAMERA, Pick(), CFG)
+
+
+def test_two_equal_candidates_are_refused():
+    hammer = shapes.make_object("hammer")
+    gt = hammer.features["striking_face"]
+    sc = simulate_scene(hammer, feature_samples(gt.feature2object, gt.extent_m, "plane"), [("hammer", hammer)],
+                        SceneConfig(resolution_px=(320, 320), seed=4))          # the same hammer twice
+    pts, _ = sc.cloud()
+    with pytest.raises(PipelineError, match=r"two objects match the twin about equally .* real_object.pick"):
+        isolate(PointCloud(pts), twin("hammer", "striking_face"), NO_CAMERA, Pick(), CFG)
+
+
+@pytest.mark.parametrize("category,feature", [("hammer", "striking_face"), ("knife", "cutting_edge")])
+def test_an_isolated_object_passes_through_unchanged(category, feature):
+    obj = shapes.make_object(category)
+    gt = obj.features[feature]
+    rng = np.random.default_rng(5)
+    cfg = CaptureConfig(resolution_px=(320, 240))
+    o2c = look_at_object2camera(obj, gt.feature2object, rng, cfg)
+    cloud = simulate_capture(obj, o2c, cfg)
+    out, iso = isolate(cloud, twin(category, feature), NO_CAMERA, Pick(), CFG)
+    assert out is cloud and iso.summary["passthrough"] and iso.summary["support"] is None
+
+
+def test_a_plate_alone_is_not_its_own_table():
+    plate = shapes.make_object("plate")
+    T = np.eye(4)
+    T[:3, 3] = (0.0, 0.0, 0.45)
+    T[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]                    # seen from above, face on
+    cloud = simulate_capture(plate, T, CaptureConfig(resolution_px=(320, 240)))
+    out, iso = isolate(cloud, twin("hammer", "striking_face"), NO_CAMERA, Pick(), CFG)
+    assert out is cloud and iso.summary["passthrough"]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_stable_faces_of_a_box_are_its_six_faces(seed):
+    import trimesh
+
+    rng = np.random.default_rng(seed)
+    ext = rng.uniform(0.02, 0.2, 3)
+    box = trimesh.creation.box(extents=ext)
+    normals, probs = stable_faces(np.asarray(box.vertices), np.asarray(box.faces))
+    assert len(normals) == 6 and abs(probs.sum() - 1) < 1e-9
+    big = np.argsort(ext)[:1]                                       # the face across the shortest side is likeliest
+    best = normals[np.argmax(probs)]
+    assert abs(best[big[0]]) > 0.99
