@@ -51,9 +51,10 @@ def main(argv: list[str] | None = None) -> int:
     entries = json.loads((REAL_DEV / "frames.json").read_text())
     tasks = _tasks()
     only = {c for c in args.only.split(",") if c}
-    usable = [e for e in entries if (e["category"], e["id"].split("__")[-1]) in tasks and (not only or e["category"] in only)]
-    skipped = sorted({e["category"] for e in entries} - {e["category"] for e in usable})
-    print(f"{len(usable)} of {len(entries)} annotated features have a task in the knowledge base"
+    known = [e for e in entries if (e["category"], e["id"].split("__")[-1]) in tasks]
+    usable = [e for e in known if not only or e["category"] in only]
+    skipped = sorted({e["category"] for e in entries} - {e["category"] for e in known})
+    print(f"{len(known)} of {len(entries)} annotated features have a task in the knowledge base, {len(usable)} used"
           + (f" (no task for: {', '.join(skipped)})" if skipped else ""))
     t0 = time.time()
     with tempfile.TemporaryDirectory(prefix="twinframe-scenes-") as root, \
@@ -101,12 +102,29 @@ def load_entry(entry_id: str):
     e = entries[entry_id]
     key = e["local_path"]
     if key not in _MESHES:
-        parts = [trimesh.load(REAL_DEV / p, force="mesh", process=False)
-                 for p in [e["local_path"], *e.get("extra_local_paths", [])]]
-        mesh = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
-        mesh = trimesh.Trimesh(np.asarray(mesh.vertices, np.float64) * e["scale"], np.asarray(mesh.faces), process=False)
-        _MESHES[key] = mesh
+        vs, fs, n = [], [], 0
+        for path in [e["local_path"], *e.get("extra_local_paths", [])]:
+            for v, f in _geometry(trimesh.load(REAL_DEV / path, process=False)):
+                vs.append(v)
+                fs.append(f + n)
+                n += len(v)
+        _MESHES[key] = trimesh.Trimesh(np.concatenate(vs) * e["scale"], np.concatenate(fs), process=False)
     return e, _MESHES[key]
+
+
+def _geometry(loaded):
+    """(vertices, faces) of each mesh in a loaded file, placed by the scene graph (no texture is decoded)."""
+    import trimesh
+
+    if isinstance(loaded, trimesh.Trimesh):
+        return [(np.asarray(loaded.vertices, np.float64), np.asarray(loaded.faces, np.int64))]
+    out = []
+    for node in loaded.graph.nodes_geometry:
+        T, name = loaded.graph[node]
+        g = loaded.geometry[name]
+        if isinstance(g, trimesh.Trimesh):
+            out.append((trimesh.transform_points(np.asarray(g.vertices, np.float64), T), np.asarray(g.faces, np.int64)))
+    return out
 
 
 def _frame(f: dict) -> np.ndarray:
