@@ -1,4 +1,5 @@
-"""`twinframe capture simulate`: make a sample capture (a simulated depth camera over a variant object)."""
+"""`twinframe capture simulate`: sample captures from a simulated depth camera (one object, or a tabletop scene);
+`twinframe capture realsense`: one depth + colour frame from an Intel RealSense camera."""
 from __future__ import annotations
 
 import json
@@ -9,8 +10,9 @@ from twinframe.core.errors import ConfigError
 
 
 def add_command(sub) -> None:
-    c = sub.add_parser("capture", help="make sample point clouds with a simulated depth camera")
-    c.add_argument("action", choices=["simulate"])
+    c = sub.add_parser("capture", help="make sample point clouds with a simulated depth camera, or take a frame "
+                                       "from an Intel RealSense camera")
+    c.add_argument("action", choices=["simulate", "realsense"])
     c.add_argument("--task", help="a knowledge-base task id (sets --category and --feature), e.g. hammer_nail")
     c.add_argument("--category", help="object category, e.g. hammer, mug, screwdriver")
     c.add_argument("--feature", help="feature the viewpoint must see, e.g. striking_face")
@@ -22,12 +24,41 @@ def add_command(sub) -> None:
     c.add_argument("--scene", action="store_true",
                    help="a tabletop scene: the object resting on a table in a stable pose, two objects of other "
                         "kinds beside it, a 480x480 camera 25-75 deg above the table (5%% dropout, flying pixels)")
-    c.add_argument("--out", required=True, type=Path, help="where to write the cloud (.ply, .npy, .xyz or .pcd)")
+    c.add_argument("--out", type=Path, help="simulate: where to write the cloud (.ply, .npy, .xyz or .pcd)")
     c.add_argument("--depth-out", type=Path, default=None,
                    help="with --scene: also write the frame as a 16-bit depth PNG (millimetres) and, beside it, "
-                        "NAME_intrinsics.json (Open3D PinholeCameraIntrinsic)")
+                        "NAME_intrinsics.json (Open3D PinholeCameraIntrinsic); realsense: where to write the "
+                        "camera's depth frame (required)")
+    c.add_argument("--color-out", type=Path, default=None, help="realsense: also write the colour frame (PNG)")
+    c.add_argument("--serial", default=None, help="realsense: the camera's serial number (default: the first)")
     c.add_argument("--json", action="store_true", help="print the ground-truth frame as JSON")
-    c.set_defaults(func=_simulate)
+    c.set_defaults(func=_capture)
+
+
+def _capture(args) -> int:
+    if args.action == "realsense":
+        return _realsense(args)
+    if args.out is None:
+        raise ConfigError("capture simulate needs --out FILE (.ply, .npy, .xyz or .pcd)")
+    return _simulate(args)
+
+
+def _realsense(args) -> int:
+    from twinframe.hardware.realsense import capture_frame
+
+    if args.depth_out is None:
+        raise ConfigError("capture realsense needs --depth-out FILE.png (the 16-bit depth frame)")
+    frame = capture_frame(args.serial)
+    intr = frame.save(args.depth_out, args.color_out)
+    info = {"depth": str(args.depth_out), "color": str(args.color_out) if args.color_out else None,
+            "intrinsics": str(intr), "depth_scale": frame.depth_scale, "serial": frame.serial}
+    if args.json:
+        print(json.dumps(info, indent=1))
+    else:
+        print(f"wrote {args.depth_out} ({frame.depth.shape[1]}x{frame.depth.shape[0]}, depth_scale "
+              f"{frame.depth_scale:g}) and {intr} from RealSense #{frame.serial}; use them as real_object.depth, "
+              f"real_object.intrinsics and real_object.depth_scale", file=sys.stderr)
+    return 0
 
 
 def _simulate(args) -> int:

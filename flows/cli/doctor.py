@@ -111,6 +111,8 @@ def system_rows(prefect_port: int = 4200) -> list[dict]:
                                                     "pip install open3d"))
     rows.append(_prefect_row(prefect_port))
     rows.append(_serial_row())
+    from twinframe.hardware.realsense import status as realsense_status
+    rows.append(_row("system", "realsense", *realsense_status()))
     for module, what in (("httpx", "HTTP client of the foundation-model backends"),
                          ("torch", "needed by sam2 and a local sf3d"), ("sam2", "segment: sam2"),
                          ("sf3d", "reconstruct: sf3d with a local checkpoint")):
