@@ -3,10 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from twinframe.core.lazy import lazy_import
-
-trimesh = lazy_import("trimesh")
-
 
 def stable_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(outward normals (P, 3), probabilities (P,)) of the faces of the convex hull the object can rest on: the
@@ -14,8 +10,7 @@ def stable_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     quasi-static drop model)."""
     from scipy.spatial import ConvexHull
 
-    tm = trimesh.Trimesh(vertices, faces, process=False)
-    com = np.asarray(tm.center_mass if tm.is_volume else vertices.mean(0), np.float64)
+    com = centre_of_mass(vertices, faces)
     hull = ConvexHull(vertices)
     tri = vertices[hull.simplices]
     eq = hull.equations                           # outward normal (3), offset
@@ -30,7 +25,7 @@ def stable_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
         sel = np.flatnonzero(group == g)
         n = eq[sel[0], :3]
         p = com - (com @ n + eq[sel[0], 3]) * n      # the centre of mass dropped onto the face's plane
-        if any(_inside(p, tri[i], n) for i in sel):
+        if _inside(p, tri[sel], n).any():
             normals.append(n)
             weights.append(float(solid[sel].sum()))
     if not normals:                               # numerically no face holds it: rest on the largest
@@ -40,11 +35,22 @@ def stable_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     return np.asarray(normals), w / w.sum()
 
 
-def _inside(p: np.ndarray, tri: np.ndarray, n: np.ndarray) -> bool:
-    """p (projected onto the triangle's plane) inside triangle tri (3, 3); the hull's vertex order is not
-    oriented, so inside means on the same side of all three edges."""
-    s = [np.cross(tri[(k + 1) % 3] - tri[k], p - tri[k]) @ n for k in range(3)]
-    return all(v >= -1e-12 for v in s) or all(v <= 1e-12 for v in s)
+def _inside(p: np.ndarray, tri: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """(T,) bool: p (on the triangles' plane) inside each triangle of tri (T, 3, 3); the hull's vertex order is
+    not oriented, so inside means on the same side of all three edges."""
+    s = np.stack([np.cross(tri[:, (k + 1) % 3] - tri[:, k], p - tri[:, k]) @ n for k in range(3)], axis=1)
+    return (s >= -1e-12).all(axis=1) | (s <= 1e-12).all(axis=1)
+
+
+def centre_of_mass(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(3,) centre of mass of a closed mesh of uniform density (signed tetrahedra from the origin); the mean of
+    the vertices when the mesh encloses no volume. Parts that overlap count twice, which moves it little."""
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    total = vol.sum()
+    if abs(total) < 1e-12:
+        return vertices.mean(0)
+    return ((a + b + c) / 4.0 * vol[:, None]).sum(0) / total
 
 
 def _coplanar_groups(eq: np.ndarray, area: np.ndarray, angle_deg: float = 2.0, offset_m: float = 0.001) -> np.ndarray:
