@@ -152,7 +152,8 @@ def _case(job):
     f2o = _frame(entry["frame"])
     probes = feature_samples(f2o, entry["feature_size_m"], entry["feature_type"])
     try:
-        scene = simulate_scene(mesh, probes, distractors, SceneConfig(seed=int(rng.integers(2 ** 31))))
+        scene = simulate_scene(mesh, probes, distractors, SceneConfig(seed=int(rng.integers(2 ** 31))),
+                               feature_axis=f2o[:3, 2])
     except PipelineError:
         return None
     truths = [scene.object2camera @ f2o] + [scene.object2camera @ _frame(a) for a in entry.get("alt_frames", [])]

@@ -40,6 +40,7 @@ class SceneConfig(BaseModel):
     grazing_limit_deg: float = Field(82.0, gt=0.0, le=90.0)  # pixels seen more obliquely than this are lost
     flying_pixels: float = Field(0.5, ge=0.0, le=1.0)        # share of depth-edge pixels given a mixed depth
     min_feature_visible: float = Field(0.5, gt=0.0, le=1.0)  # share of the feature's probes the camera must see
+    max_view_angle_deg: float = Field(70.0, gt=0.0, le=180.0)  # camera within this of the feature's z axis
     seed: int = 0
 
 
@@ -90,9 +91,10 @@ def stable_pose(mesh: Any, rng: np.random.Generator) -> np.ndarray:
 
 
 def simulate_scene(tool: Any, feature_points: np.ndarray, distractors: Sequence[tuple[str, Any]], cfg: SceneConfig,
-                   attempts: int = 60) -> SceneCapture:
+                   attempts: int = 60, feature_axis: np.ndarray | None = None) -> SceneCapture:
     """A tabletop scene of `tool` (vertices, faces in metres) with the `distractors` ((name, mesh) each) beside it,
-    seen from a camera that sees at least cfg.min_feature_visible of `feature_points` ((K, 3), tool frame).
+    seen from a camera that sees at least cfg.min_feature_visible of `feature_points` ((K, 3), tool frame) and,
+    when `feature_axis` (3,) (the feature's z, tool frame) is given, stands within cfg.max_view_angle_deg of it.
 
     Raises PipelineError when no stable pose and camera in `attempts` shows the feature.
     """
@@ -106,8 +108,14 @@ def simulate_scene(tool: Any, feature_points: np.ndarray, distractors: Sequence[
         meshes = [_posed(v, f, T) for (v, f), T in placed]
         scene = _raycaster(meshes + [_table(cfg)])
         probes = feature_points @ tool2table[:3, :3].T + tool2table[:3, 3]
-        for _ in range(10):
+        axis = None if feature_axis is None else tool2table[:3, :3] @ np.asarray(feature_axis, np.float64)
+        for _ in range(30):
             world2camera = _camera(meshes[0][0], rng, cfg)
+            if axis is not None:
+                eye = np.linalg.inv(world2camera)[:3, 3]
+                view = eye - probes.mean(0)
+                if view @ axis < np.cos(np.radians(cfg.max_view_angle_deg)) * np.linalg.norm(view):
+                    continue
             seen = _visible(scene, world2camera, probes)
             best = max(best, seen)
             if seen >= cfg.min_feature_visible:
@@ -264,5 +272,6 @@ def make_demo_scene(category: str, feature_key: str, seed: int, cfg: SceneConfig
               for k in names]
     gt = obj.features[feature_key]
     probes = feature_samples(gt.feature2object, gt.extent_m, gt.feature_type)
-    scene = simulate_scene(obj, probes, others, cfg.model_copy(update={"seed": int(rng.integers(2 ** 31))}))
+    scene = simulate_scene(obj, probes, others, cfg.model_copy(update={"seed": int(rng.integers(2 ** 31))}),
+                           feature_axis=gt.feature2object[:3, 2])
     return scene, frame_from_matrix(scene.object2camera @ gt.feature2object, gt.feature_type, gt.extent_m)
