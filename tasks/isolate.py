@@ -116,7 +116,13 @@ def isolate(cloud: PointCloud, twin: TwinFeature, camera: CameraInfo, pick: Pick
         summary = {"support": None, "clusters": [], "chosen": None, "pick": pick.describe(), "passthrough": True,
                    "reason": "no support plane under the points: an isolated object, passed through unchanged"}
         return cloud, Isolation(summary, PointCloud(work, labels=labels.astype(np.int32)))
-    chosen, method = _choose(clusters, work, labels, twin, camera, pick, S, cfg)
+    try:
+        chosen, method = _choose(clusters, work, labels, twin, camera, pick, S, cfg)
+    except _WholeObject as whole:
+        labels[:] = -1
+        summary = {"support": None, "clusters": [_jsonable(c) for c in clusters], "chosen": None,
+                   "pick": pick.describe(), "passthrough": True, "reason": str(whole)}
+        return cloud, Isolation(summary, PointCloud(work, labels=labels.astype(np.int32)))
     table2cloud = _table_frame(n, d, clusters[chosen])
     keep = _full_points_of(full, work, labels, clusters[chosen]["id"], n, d, cfg)
     summary = {"support": {"normal": [float(v) for v in n], "offset_m": float(d), "points": int(on_plane.sum()),
@@ -281,6 +287,7 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig) -> tup
     order = sorted(range(len(clusters)), key=lambda i: -clusters[i]["shape_score"])
     check = [i for i in order[:max(cfg.n_registered, 1)]
              if clusters[i]["shape_score"] >= 0.5 * clusters[order[0]]["shape_score"]]
+    fitter = None
     if cfg.n_registered > 0:
         fitter = _QuickFit(twin, cfg)
         for i in check:
@@ -291,6 +298,10 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig) -> tup
     best = ranked[0]
     top = clusters[best]["score"]
     if top < cfg.min_match:
+        whole = (fitter if cfg.n_registered > 0 else _QuickFit(twin, cfg))(work)
+        if whole >= cfg.min_match:            # the "plane" is a face of the object itself (a drill's flank)
+            raise _WholeObject(f"no object on the plane matches the twin (best {top:.2f}) but the whole cloud does "
+                               f"(fit {whole:.2f}): the plane is a face of the object, passed through unchanged")
         raise PipelineError(f"isolate: no object in the scene matches the twin (best score {top:.2f} < min_match "
                             f"{cfg.min_match:.2f}); {_seen(clusters)}; check that the tool named in the task is in "
                             f"view, or choose it with real_object.pick: largest | nearest | {{point: [x, y, z]}} | "
@@ -303,6 +314,10 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig) -> tup
                             f"real_object.pick: {{point: [x, y, z]}} (a point on the tool, cloud coordinates) or "
                             f"{{box: [u0, v0, u1, v1]}} (pixels), or largest | nearest")
     return best, "shape match to the twin"
+
+
+class _WholeObject(Exception):
+    """Raised inside the choice when the whole cloud, not one object on the plane, is the twin's match."""
 
 
 class _QuickFit:

@@ -151,3 +151,24 @@ def test_stable_faces_of_a_box_are_its_six_faces(seed):
     big = np.argsort(ext)[:1]                                       # the face across the shortest side is likeliest
     best = normals[np.argmax(probs)]
     assert abs(best[big[0]]) > 0.99
+
+
+def test_a_face_of_the_object_with_a_bump_on_it_is_not_a_table():
+    """A broad flat face with a small part standing on it (a drill's flank, a lid on a box): the plane surrounds
+    the part, but the whole cloud, not the part, matches the twin, so the cloud passes through."""
+    import trimesh
+
+    from twinframe.core.artifacts import Mesh, TwinFeature
+
+    body = trimesh.creation.box(extents=(0.20, 0.15, 0.05))
+    bump = trimesh.creation.box(extents=(0.03, 0.03, 0.012))
+    bump.apply_translation((0.02, 0.01, 0.031))
+    mesh = trimesh.util.concatenate([body, bump])
+    twin_mesh = TwinFeature(Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.zeros(len(mesh.vertices), np.int64)),
+                            np.asarray(mesh.vertices)[:8], "plane")
+    T = np.eye(4)
+    T[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]                    # the top face toward the camera
+    T[:3, 3] = (0.0, 0.0, 0.45)
+    cloud = simulate_capture(mesh, T, CaptureConfig(resolution_px=(320, 240), outlier_fraction=0.0))
+    out, iso = isolate(cloud, twin_mesh, NO_CAMERA, Pick(), CFG)
+    assert out is cloud and iso.summary["passthrough"] and "face of the object" in iso.summary["reason"]
