@@ -17,6 +17,15 @@ class ConfigError(TwinframeError):
     exit_code = 2
 
 
+class RefusalError(PipelineError):
+    """The flow declined to give an answer a robot could act on (a tool without a twin, a frame below
+    the confidence floor); `details` says why, as JSON-ready data, and the JSON output carries it."""
+
+    def __init__(self, message: str, details: dict):
+        super().__init__(message)
+        self.details = dict(details)
+
+
 class HardwareError(PipelineError):
     """The arm link or the arm itself failed or refused."""
 

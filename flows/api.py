@@ -77,6 +77,8 @@ class RunResult:
         out.update(self.summary)
         if self.error is not None:
             out["error"] = {"type": type(self.error).__name__, "message": str(self.error)}
+            if getattr(self.error, "details", None):            # a refusal says why as data, too
+                out["error"]["details"] = self.error.details
         return out
 
 

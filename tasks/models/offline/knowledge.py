@@ -6,6 +6,10 @@ then the knowledge base's synonym lists map words and two-word phrases to concep
 blended with a character n-gram TF-IDF that tolerates typos. The best task must clear a floor and
 beat the runner-up by a margin; otherwise the request is unmatched or ambiguous and the error names
 the closest tasks.
+
+A match is also refused when the request names an object that no task uses as its tool (a bowl, a
+glass, a wrench...) ahead of the matched task's own objects, without naming the matched tool: "put
+the bowl on the table" is not the mug task, and a mug's frame on a bowl is worse than no frame.
 """
 from __future__ import annotations
 
@@ -14,11 +18,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from twinframe.core.artifacts import FeatureType, TaskSpec
-from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.core.errors import ConfigError, PipelineError, RefusalError
 from twinframe.core.fingerprint import folder_fingerprint
 from twinframe.core.resources import data_path
 
@@ -28,6 +33,8 @@ _STOPWORDS = frozenset(
     "a an the this that these those my your our some any of in into on onto to for with from at by "
     "please can could would you me i it its is are be and or then now just up out over".split())
 _SUFFIXES = ("ing", "ed", "es", "s")
+_NAMED_TOOL_BONUS = 0.1
+_INSTRUMENT = re.compile(r"\b(?:with|using|use)\s+((?:[a-z]+\s*){1,4})")   # the words after "with ..."
 
 
 class KnowledgeTask(BaseModel):
@@ -50,6 +57,7 @@ class _KnowledgeFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
     tasks: list[KnowledgeTask] = []
     synonyms: dict[str, list[str]] = {}
+    objects: dict[str, list[str]] = {}     # things people handle that no task here has a twin of
 
 
 @dataclass(frozen=True)
@@ -62,10 +70,19 @@ class Match:
 class KnowledgeBase:
     """Tasks and synonyms loaded from every YAML file of one folder."""
 
-    def __init__(self, tasks: list[KnowledgeTask], synonyms: dict[str, list[str]], fingerprint: str):
+    def __init__(self, tasks: list[KnowledgeTask], synonyms: dict[str, list[str]], fingerprint: str,
+                 objects: dict[str, list[str]] | None = None):
         self.tasks = tasks
         self.fingerprint = fingerprint
-        self._concepts = _build_concept_map(synonyms)
+        objects = {k: v for k, v in (objects or {}).items() if k not in {t.tool for t in tasks}}
+        merged = {k: list(v) for k, v in synonyms.items()}
+        for k, v in objects.items():
+            merged[k] = [*merged.get(k, []), *v]
+        self._concepts = _build_concept_map(merged)
+        self.tools = sorted({t.tool for t in tasks})
+        # what a request may name as the thing it acts with: the tools of the tasks and the other
+        # objects people handle (concept names)
+        self.handled = set(self.tools) | set(objects)
         self._docs: list[tuple[KnowledgeTask, str, str]] = []
         for t in tasks:
             for ex in t.examples:
@@ -85,6 +102,7 @@ class KnowledgeBase:
                               "backends.interpret.path at a folder like configs/knowledge")
         tasks: list[KnowledgeTask] = []
         synonyms: dict[str, list[str]] = {}
+        objects: dict[str, list[str]] = {}
         for f in files:
             text = f.read_bytes()
             try:
@@ -94,28 +112,59 @@ class KnowledgeBase:
             tasks += kf.tasks
             for concept, words in kf.synonyms.items():
                 synonyms.setdefault(concept, []).extend(words)
+            for concept, words in kf.objects.items():
+                objects.setdefault(concept, []).extend(words)
         ids = [t.id for t in tasks]
         dupes = sorted({i for i in ids if ids.count(i) > 1})
         if dupes:
             raise ConfigError(f"knowledge base {folder} defines task ids more than once: {', '.join(dupes)}")
-        return cls(tasks, synonyms, folder_fingerprint(folder))
+        return cls(tasks, synonyms, folder_fingerprint(folder), objects)
 
     def concepts(self, text: str) -> str:
         """Text -> space-separated concept tokens (synonyms mapped, stopwords dropped)."""
+        return " ".join(tok for _, toks in self.phrases(text) for tok in toks)
+
+    def phrases(self, text: str) -> list[tuple[str, list[str]]]:
+        """Text -> (phrase, its concept tokens) in reading order; a word no synonym list knows is its own token."""
         words = _content_words(text)
-        out: list[str] = []
+        out: list[tuple[str, list[str]]] = []
         i = 0
         while i < len(words):
             for n in (3, 2, 1):             # longest phrase first: "make a hole" before "hole"
                 key = " ".join(words[i:i + n])
                 if len(words) - i >= n and key in self._concepts:
-                    out += self._concepts[key]
+                    out.append((key, self._concepts[key]))
                     i += n
                     break
             else:
-                out.append(words[i])
+                out.append((words[i], [words[i]]))
                 i += 1
-        return " ".join(out)
+        return out
+
+    def stranger(self, request: str, task: KnowledgeTask) -> str | None:
+        """The object (a concept name) the request asks to act with that `task` has no part in, or None.
+
+        Unless the request names the task's tool, an object people handle but no task uses as its tool
+        is taken for what the request acts with when it follows "with" or "using" ("cut the paper with
+        scissors") or comes before the task's target ("put the bowl on the table"); after the target it
+        is a place ("cut the bread on the plate")."""
+        def objects(text):
+            return [{t[2:] for t in toks if t.startswith("C_")} | {p.replace(" ", "_")} for p, toks in self.phrases(text)]
+
+        named = objects(request)
+        if any(task.tool in cs for cs in named):
+            return None
+        for clause in _INSTRUMENT.findall(_normalise(request)):
+            for cs in objects(clause):
+                if (cs & self.handled) - {task.target}:
+                    return sorted(cs & self.handled)[0]
+        for cs in named:
+            if task.target in cs:
+                return None
+            if cs & self.handled:
+                return sorted(cs & self.handled)[0]
+        return None
+
 
     def rank(self, request: str) -> list[Match]:
         """Every task with its best score over its examples, best first."""
@@ -124,6 +173,10 @@ class KnowledgeBase:
         word = cosine_similarity(self._word.transform([self.concepts(request)]), self._word_matrix)[0]
         char = cosine_similarity(self._char.transform([_normalise(request)]), self._char_matrix)[0]
         sims = 0.75 * word + 0.25 * char
+        # the object a request names is its strongest cue: a task done with a tool the request names
+        # ("pour water into the cup") goes ahead of one whose examples merely read alike ("... my mug")
+        named = {c for _, toks in self.phrases(request) for c in toks}
+        sims = sims + np.array([_NAMED_TOOL_BONUS if "C_" + task.tool in named else 0.0 for task, _, _ in self._docs])
         best: dict[str, Match] = {}
         for (task, phrase, _), s in zip(self._docs, sims):
             if task.id not in best or s > best[task.id].score:
@@ -157,17 +210,32 @@ class KnowledgeInterpreter:
         top = ranked[0]
         closest = ", ".join(f"{m.task.id} ({m.score:.2f}, e.g. \"{m.phrase}\")" for m in ranked[:3])
         how = ("add an example phrasing or a new task to a file in configs/knowledge/ "
-               "(see configs/knowledge/README.md), or choose another interpret backend")
+               "(see configs/knowledge/README.md), or choose a foundation-model interpret backend "
+               "(backends.interpret: anthropic or openai) with a twin backend that draws any object")
+        known = ", ".join(x.replace("_", " ") for x in self.kb.tools)
         if top.score < self.settings.min_score:
             raise PipelineError(f"interpret: no task in the knowledge base matches \"{request}\" "
                                 f"(best score {top.score:.2f} < min_score {self.settings.min_score}); "
-                                f"closest: {closest}; {how}")
+                                f"closest: {closest}; the tools it knows: {known}; {how}")
+        odd = self.kb.stranger(request, top.task)
+        if odd in self.kb.tools:             # the request acts with another known tool: its best task
+            named = next(m for m in ranked if m.task.tool == odd)
+            if named.score >= self.settings.min_score:
+                top, odd = named, self.kb.stranger(request, named.task)
+        t = top.task
+        if odd is not None:
+            odd = odd.replace("_", " ")
+            tool = t.tool.replace("_", " ")
+            raise RefusalError(
+                f"interpret: \"{request}\" calls for a tool the knowledge base has no twin of ({odd!r}); the "
+                f"closest task, {t.id}, is done with a {tool}, and a {tool}'s frame is wrong on anything else; "
+                f"the tools it knows: {known}; to proceed, {how}",
+                {"reason": "unknown_tool", "tool": odd, "known_tools": self.kb.tools, "closest_task": t.id})
         runner_up = next((m for m in ranked[1:] if _differs(m.task, top.task)), None)
         if runner_up and top.score - runner_up.score < self.settings.min_margin:
             raise PipelineError(f"interpret: \"{request}\" is ambiguous between {top.task.id} ({top.score:.2f}) "
                                 f"and {runner_up.task.id} ({runner_up.score:.2f}); say which object or "
                                 f"action you mean, or {how}")
-        t = top.task
         return TaskSpec(request=request, task_id=t.id, tool=t.tool, target=t.target, action=t.action,
                         feature=t.feature, feature_key=t.feature_key, feature_type=t.feature_type,
                         image_prompt=t.image_prompt, detection_query=t.detection_query,
