@@ -8,7 +8,7 @@ tasks:
     feature_type: plane
     examples:
       - put the mug on the table
-      - set the cup down on the desk
+      - set the mug down on the desk
       - place the mug on the counter
       - put down the coffee cup
       - stand the mug on the shelf
@@ -26,7 +26,7 @@ tasks:
     feature_type: plane
     examples:
       - fill the mug with water
-      - pour some milk into my cup
+      - pour some milk into my mug
       - fill up the coffee cup
       - top up the mug from the bottle
     image_prompt: >-
@@ -43,7 +43,7 @@ tasks:
     feature_type: plane
     examples:
       - pour the coffee from the mug into the bowl
-      - empty the cup into the sink
+      - empty the mug into the sink
       - tip the mug out over the bowl
       - pour out the tea
     image_prompt: >-
@@ -52,10 +52,10 @@ tasks:
       white background.
     detection_query: Where is 'the part of the mug that the liquid leaves through towards the bowl' in the image?
 synonyms:
-  mug: [mug, cup, coffee cup, teacup, beaker, tumbler]
+  mug: [mug, coffee cup, coffee mug, teacup, tea cup]
   table: [table, desk, counter, countertop, shelf, surface, bench, worktop]
   placing: [put, place, set, set down, put down, stand, rest, leave, put on]
   filling: [fill, fill up, top up, refill, pour into, pour in]
   pouring: [pour, pour out, empty, tip, tip out, drain, decant, pour from]
-  bottle: [bottle, jug, carafe, pitcher, kettle, water, milk]
+  bottle: [bottle, jug, carafe, pitcher, kettle, water, milk, juice, lemonade, coffee, tea, wine, soda]
   bowl: [bowl, sink, basin, pot]

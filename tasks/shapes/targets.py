@@ -16,12 +16,11 @@ TARGET_PARAMS: dict[str, dict[str, float]] = {
     "nail": dict(length=0.07, shank_radius=0.0017, head_radius=0.0045, head_thickness=0.0016),
     "table": dict(top_length=0.55, top_width=0.38, top_thickness=0.025, leg_height=0.40, leg_width=0.035),
     "bottle": dict(radius=0.034, body_height=0.16, shoulder_height=0.045, neck_radius=0.012, neck_length=0.04),
-    "bowl": dict(radius=0.085, height=0.06, wall=0.005, foot_radius=0.04),
     "screw": dict(length=0.04, shank_radius=0.0022, head_radius=0.0048, head_height=0.0028, pitch=0.0016),
     "bread": dict(length=0.24, width=0.11, height=0.09),
     "pancake": dict(radius=0.065, thickness=0.008),
-    "plate": dict(radius=0.12, height=0.018, well_radius=0.08, thickness=0.005),
     "wood_board": dict(length=0.25, width=0.20, thickness=0.018),
+    "egg": dict(radius=0.034, white_thickness=0.004, yolk_radius=0.013),
 }
 
 
@@ -54,17 +53,6 @@ def bottle(p: dict[str, float], parts: Parts) -> None:
                                     (1.15 * nr, top - 0.005),
                                     (1.15 * nr, top - 0.001), (0.8 * nr, top), (0, top)], 24))
     parts.feature("spout", "vertex", "bottle_neck", frame((0, 0, top), (0, 0, 1), (1, 0, 0)), 0.0)
-
-
-def bowl(p: dict[str, float], parts: Parts) -> None:
-    """Bowl standing at the origin, axis +z, open at the top."""
-    R, H, w, fr = p["radius"], p["height"], p["wall"], p["foot_radius"]
-    a = 0.5 * np.pi * np.linspace(0, 1, 10)
-    outer = [(fr + (R - fr) * np.sin(v), H * (1 - np.cos(v))) for v in a[1:]]
-    inner = [(fr - w + (R - fr) * np.sin(v), w + (H - w) * (1 - np.cos(v))) for v in a[::-1]]
-    prof = [(0, 0), (fr, 0)] + outer + inner + [(0, w)]
-    parts.add("bowl", lathe(prof, 48))
-    parts.feature("opening", "plane", "bowl", frame((0, 0, H), (0, 0, 1), (1, 0, 0)), 2 * R - w)
 
 
 def screw(p: dict[str, float], parts: Parts) -> None:
@@ -105,14 +93,6 @@ def pancake(p: dict[str, float], parts: Parts) -> None:
     parts.feature("top", "plane", "pancake", frame((0, 0, t), (0, 0, 1), (1, 0, 0)), 2 * R)
 
 
-def plate(p: dict[str, float], parts: Parts) -> None:
-    """Plate standing at the origin, flat well on top, rim rising outward."""
-    R, H, wr, t = p["radius"], p["height"], p["well_radius"], p["thickness"]
-    parts.add("plate", lathe([(0, 0), (0.6 * wr, 0), (0.62 * wr, 0.003), (wr, 0.003), (R, H - t * 0.2), (R, H),
-                              (R - 0.004, H), (wr, 0.003 + t), (0, 0.003 + t)], 48))
-    parts.feature("top", "plane", "plate", frame((0, 0, 0.003 + t), (0, 0, 1), (1, 0, 0)), 2 * wr)
-
-
 def wood_board(p: dict[str, float], parts: Parts) -> None:
     """Board lying on z = 0 with its top face up."""
     L, W, t = p["length"], p["width"], p["thickness"]
@@ -120,5 +100,14 @@ def wood_board(p: dict[str, float], parts: Parts) -> None:
     parts.feature("face", "plane", "board", frame((0, 0, t), (0, 0, 1), (1, 0, 0)), min(L, W))
 
 
-TARGET_BUILDERS = {"nail": nail, "table": table, "bottle": bottle, "bowl": bowl, "screw": screw, "bread": bread,
-                   "pancake": pancake, "plate": plate, "wood_board": wood_board}
+def egg(p: dict[str, float], parts: Parts) -> None:
+    """A fried egg lying at z = 0: a flat white with a domed yolk in the middle."""
+    R, t, ry = p["radius"], p["white_thickness"], p["yolk_radius"]
+    parts.add("egg_white", lathe([(0, 0), (R - t, 0), (R, 0.5 * t), (R - 0.5 * t, t), (0, t)], 32))
+    parts.add("egg_yolk", lathe([(0, t - 0.001), (ry, t - 0.001), (0.8 * ry, t + 0.5 * ry), (0, t + 0.6 * ry)], 24))
+    parts.feature("bottom", "plane", "egg_white", frame((0, 0, 0), (0, 0, -1), (1, 0, 0)), 2 * R)
+
+
+TARGET_BUILDERS = {"nail": nail, "table": table, "bottle": bottle, "screw": screw, "bread": bread,
+                   "pancake": pancake, "wood_board": wood_board,
+                   "egg": egg}      # bowl and plate: tasks/shapes/household.py

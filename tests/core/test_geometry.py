@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twinframe.core.geometry import (basis_across, frame_from_axes, is_rigid, look_rotation, orthogonal_unit,
-                                     perpendicular, require_rigid)
+from twinframe.core.geometry import (
+    basis_across,
+    frame_from_axes,
+    is_rigid,
+    look_rotation,
+    orthogonal_unit,
+    perpendicular,
+    require_rigid,
+)
 
 RNG = np.random.default_rng(0)
 # random axes, x nearly along z, z along the x axis (the helper switch) and exactly along x

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.flows.toyflow import Num
 from twinframe.flows import api
 from twinframe.flows.engine import code_version
 from twinframe.flows.engine.code_version import roots_of
@@ -17,7 +18,6 @@ from twinframe.flows.engine.store import ArtifactStore
 from twinframe.flows.pipelines.catalog import FLOWS
 from twinframe.flows.pipelines.config import build_run_model
 from twinframe.flows.pipelines.slots import FEATURE_SLOTS
-from tests.flows.toyflow import Num
 
 
 @pytest.fixture

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from twinframe.flows import api
 from twinframe.core.errors import ConfigError
+from twinframe.flows import api
 
 
 def write(tmp_path: Path, text: str) -> Path:

@@ -11,12 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from twinframe.flows import api
-from twinframe.flows.pipelines.config import build_run_model
+from tests.flows.toyflow import TOY, counts
 from twinframe.core.errors import ConfigError
 from twinframe.flows.engine.runner import Run
 from twinframe.flows.engine.store import ArtifactStore
-from tests.flows.toyflow import TOY, counts
+from twinframe.flows.pipelines.config import build_run_model
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -104,8 +103,8 @@ def test_missing_blob_is_recomputed(store):
 
 
 def test_store_refuses_formats_it_does_not_keep(store):
-    from twinframe.core.errors import StoreError
     from twinframe.core.artifacts import Artifact
+    from twinframe.core.errors import StoreError
 
     class Pickled(Artifact):
         type_name = "bad"
@@ -163,8 +162,8 @@ def test_unknown_stage_is_a_config_error(store):
 
 
 def test_gc_keeps_what_runs_reference(store):
-    from twinframe.flows import inspect
     from twinframe.core.artifacts import TaskSpec
+    from twinframe.flows import inspect
     _, run = run_toy(store, load_toy())
     orphan = store.put_blob(b'{"orphan": true}\n')
     out = inspect.gc(store)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from twinframe.flows import api
 from twinframe.core.errors import ConfigError
+from twinframe.flows import api
 from twinframe.flows.engine.store import ArtifactStore
 
 REPO = Path(__file__).resolve().parents[2]

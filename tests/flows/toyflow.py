@@ -8,9 +8,9 @@ from typing import ClassVar
 
 from pydantic import BaseModel, ConfigDict
 
+from twinframe.core.artifacts import JsonArtifact, register_type
 from twinframe.flows.engine.runner import FlowDef
 from twinframe.flows.engine.stage import Stage
-from twinframe.core.artifacts import JsonArtifact, register_type
 
 
 @register_type

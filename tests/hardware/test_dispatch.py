@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
+from twinframe.core.artifacts import FeatureFrame
 from twinframe.core.errors import SafetyError
 from twinframe.hardware.arm.model import load_arm_model
 from twinframe.hardware.dispatch import DispatchConfig, DispatchError, DispatchLog, dispatch
 from twinframe.hardware.simulator import SimulatedDofbot
-from twinframe.core.artifacts import FeatureFrame
 from twinframe.tasks.motion import MotionConfig, plan_from_frame
 
 FAST = dict(read_timeout_s=0.5, settle_ms=10, seed_move_ms=20, retries=1, retry_backoff_s=0.01)

@@ -3,15 +3,15 @@ import numpy as np
 import pytest
 
 from twinframe.core.errors import PipelineError
+from twinframe.hardware.arm.kinematics import fk
 from twinframe.hardware.arm.model import load_arm_model
 from twinframe.hardware.camera import capture_image
 from twinframe.hardware.dispatch import DispatchConfig, dispatch
 from twinframe.hardware.simulator import ImageServer, SimulatedDofbot
-from twinframe.hardware.arm.kinematics import fk
 from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant
 from twinframe.tasks.motion import MotionConfig, plan_to_point
-from twinframe.tasks.wheel import NOT_RECOGNIZED, WheelConfig, normalize_quadrant, quadrant_centroid
 from twinframe.tasks.simulate.wheel_images import WheelImageParams, jpeg_bytes, render_wheel
+from twinframe.tasks.wheel import NOT_RECOGNIZED, WheelConfig, normalize_quadrant, quadrant_centroid
 
 FAST = dict(read_timeout_s=0.5, settle_ms=10, seed_move_ms=20, retries=1, retry_backoff_s=0.01)
 

@@ -6,9 +6,9 @@ import pytest
 
 from twinframe.core.errors import ConfigError
 from twinframe.hardware import protocols as P
+from twinframe.hardware.arm.servo import servo_to_pulse
 from twinframe.hardware.link import Link, LinkError
 from twinframe.hardware.simulator import ImageServer, SimulatedDofbot
-from twinframe.hardware.arm.servo import servo_to_pulse
 
 
 @pytest.fixture

@@ -6,11 +6,11 @@ import json
 import numpy as np
 import pytest
 
+from tests.models.conftest import FAST, tiny_masks
+from tests.models.fake_providers import FakeProvider, anthropic_message, rate_limited, user_text
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.tasks.models.foundation.anthropic_backend import ClaudeInterpreter, ClaudeQuadrant, ClaudeScorer
 from twinframe.tasks.models.foundation.prompts import PAPER_EXAMPLE_ANSWER
-from tests.models.conftest import FAST, tiny_masks
-from tests.models.fake_providers import FakeProvider, anthropic_message, rate_limited, user_text
 
 
 def _make(cls, fake, **kw):

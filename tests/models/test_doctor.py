@@ -7,9 +7,9 @@ import socket
 
 import pytest
 
-from twinframe.flows.cli import doctor
 from tests.models.conftest import SENTINEL_KEY
 from tests.models.fake_providers import FakeProvider, refused_url
+from twinframe.flows.cli import doctor
 
 
 def _rows_by_name(rows):

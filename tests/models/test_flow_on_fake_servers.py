@@ -11,15 +11,15 @@ import json
 import numpy as np
 import pytest
 
+from tests.models.fake_providers import HEAD_X1, OBJECT_BOX, FakeProvider, backends_yaml, feature_responders
+from tests.models.test_no_key_leaks import assert_no_key_anywhere
 from twinframe.flows.pipelines.feature import FEATURE
 from twinframe.tasks.models.foundation.anthropic_backend import ClaudeInterpreter, ClaudeScorer
-from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
 from twinframe.tasks.models.foundation.openai_backend import DalleTwin
 from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
 from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor
+from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
 from twinframe.tasks.twin import TwinConfig
-from tests.models.fake_providers import HEAD_X1, OBJECT_BOX, FakeProvider, backends_yaml, feature_responders
-from tests.models.test_no_key_leaks import assert_no_key_anywhere
 
 MODEL_STAGES = ("interpret", "twin", "detect", "segment", "score", "reconstruct")
 

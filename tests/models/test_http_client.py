@@ -6,11 +6,25 @@ from typing import Literal, Optional
 
 import pytest
 
-from twinframe.core.errors import ConfigError, PipelineError
-from twinframe.tasks.models.foundation.http_client import HttpClient, RemoteSettings, ask_until_valid, redact, ReplyError
 from tests.models.conftest import FAST, SENTINEL_KEY
-from tests.models.fake_providers import (Drop, FakeProvider, Reply, Slow, openai_chat, openai_error, rate_limited,
-                                         refused_url)
+from tests.models.fake_providers import (
+    Drop,
+    FakeProvider,
+    Reply,
+    Slow,
+    openai_chat,
+    openai_error,
+    rate_limited,
+    refused_url,
+)
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.tasks.models.foundation.http_client import (
+    HttpClient,
+    RemoteSettings,
+    ReplyError,
+    ask_until_valid,
+    redact,
+)
 
 
 class _Settings(RemoteSettings):

@@ -8,11 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.models.conftest import FAST, SENTINEL_KEY
+from tests.models.fake_providers import (
+    FakeProvider,
+    anthropic_message,
+    backends_yaml,
+    feature_responders,
+    openai_chat,
+    rate_limited,
+)
 from twinframe.tasks.models.foundation.anthropic_backend import ClaudeQuadrant
 from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
-from tests.models.conftest import FAST, SENTINEL_KEY
-from tests.models.fake_providers import (FakeProvider, anthropic_message, backends_yaml, feature_responders,
-                                         openai_chat, rate_limited)
 
 
 def _walk_bytes(root: Path):

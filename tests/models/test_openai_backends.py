@@ -6,14 +6,20 @@ import json
 import numpy as np
 import pytest
 
-from twinframe.core.errors import PipelineError
+from tests.models.conftest import FAST, tiny_masks
+from tests.models.fake_providers import FakeProvider, Reply, openai_chat, openai_images, rate_limited, user_text
 from twinframe.core.artifacts import TwinSet
-from twinframe.tasks.models.foundation.openai_backend import DalleTwin, OpenAIDetector, OpenAIInterpreter, OpenAIQuadrant, OpenAIScorer
+from twinframe.core.errors import PipelineError
+from twinframe.tasks.models.foundation.openai_backend import (
+    DalleTwin,
+    OpenAIDetector,
+    OpenAIInterpreter,
+    OpenAIQuadrant,
+    OpenAIScorer,
+)
 from twinframe.tasks.models.foundation.openai_compatible import CompatibleDetector
 from twinframe.tasks.models.foundation.prompts import PAPER_EXAMPLE_ANSWER
 from twinframe.tasks.twin import TwinConfig
-from tests.models.conftest import FAST, tiny_masks
-from tests.models.fake_providers import FakeProvider, Reply, openai_chat, openai_images, rate_limited, user_text
 
 
 def _make(cls, fake, **kw):

@@ -7,7 +7,14 @@ import pytest
 
 from twinframe.tasks.models.foundation.http_client import ReplyError
 from twinframe.tasks.models.foundation.prompts import PAPER_EXAMPLE_ANSWER, interpret_messages
-from twinframe.tasks.models.foundation.replies import InterpretReply, extract_json, parse_box, parse_json, parse_quadrant, parse_score
+from twinframe.tasks.models.foundation.replies import (
+    InterpretReply,
+    extract_json,
+    parse_box,
+    parse_json,
+    parse_quadrant,
+    parse_score,
+)
 
 
 @pytest.mark.parametrize("text, coords, expected", [

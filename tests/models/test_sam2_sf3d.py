@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twinframe.core.errors import ConfigError, PipelineError
-from twinframe.core.artifacts import CandidateScore, Detections, Masks, Scores, TwinSet, ViewBox
-from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor, framed_rgba, project
-from twinframe.tasks.models.foundation.sam2_backend import Sam2Segmenter
 from tests.models.fake_providers import FakeProvider, Reply, refused_url
+from twinframe.core.artifacts import CandidateScore, Detections, Masks, Scores, TwinSet, ViewBox
+from twinframe.core.errors import ConfigError, PipelineError
+from twinframe.tasks.models.foundation.sam2_backend import Sam2Segmenter
+from twinframe.tasks.models.foundation.sf3d_backend import Sf3dReconstructor, framed_rgba, project
 
 
 def _module(name, **attrs):

@@ -2,8 +2,8 @@
 from functools import lru_cache
 
 from twinframe.core.artifacts import TaskSpec
-from twinframe.tasks.twin import TwinConfig, make_twins
 from twinframe.flows.pipelines.slots import default_backend
+from twinframe.tasks.twin import TwinConfig, make_twins
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
                  "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex"}

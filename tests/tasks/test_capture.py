@@ -8,8 +8,15 @@ import trimesh
 
 from twinframe.core.errors import ConfigError
 from twinframe.tasks.shapes import catalog as shapes
-from twinframe.tasks.simulate.capture import (CaptureConfig, look_at, look_at_object2camera, make_demo_capture, simulate_capture,
-                           simulate_capture_parts, twin_feature_from_shape)
+from twinframe.tasks.simulate.capture import (
+    CaptureConfig,
+    look_at,
+    look_at_object2camera,
+    make_demo_capture,
+    simulate_capture,
+    simulate_capture_parts,
+    twin_feature_from_shape,
+)
 
 
 def _box_in_front(distance=0.5):

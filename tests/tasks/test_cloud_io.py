@@ -5,8 +5,8 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import PointCloud
+from twinframe.core.errors import ConfigError
 from twinframe.tasks.cloud_io import load_point_cloud
 
 

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from twinframe.tasks.models.offline.colour_quadrant import ColourQuadrant, parse_colour
-from twinframe.tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS
 from twinframe.tasks.simulate.wheel_images import WheelImageParams, random_params, render_wheel
+from twinframe.tasks.wheel import NOT_RECOGNIZED, QUADRANT_LABELS
 
 
 @pytest.mark.parametrize("request_text,colour", [

@@ -4,14 +4,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from twinframe.core.errors import PipelineError
+from tests.tasks.feature_fixtures import spec_for, twins_for
 from twinframe.core.artifacts import Camera
+from twinframe.core.errors import PipelineError
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.detect import DetectConfig, detect
 from twinframe.tasks.models.offline.contact_geometry import ContactGeometryDetector
 from twinframe.tasks.models.offline.procedural import look_at, render_views
 from twinframe.tasks.twin import TwinConfig
-from twinframe.flows.pipelines.slots import default_backend
-from tests.tasks.feature_fixtures import spec_for, twins_for
 
 HAMMER = ("hammer", "nail", "striking_face")
 

@@ -9,13 +9,14 @@ import pytest
 import yaml
 
 from twinframe.core.artifacts import TaskSpec
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.detect import DetectConfig, detect
-from twinframe.tasks.simulate.ground_truth import lifted_point_precision, mask_iou as iou
 from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
 from twinframe.tasks.score import ScoreConfig, score
 from twinframe.tasks.segment import SegmentConfig, segment
+from twinframe.tasks.simulate.ground_truth import lifted_point_precision
+from twinframe.tasks.simulate.ground_truth import mask_iou as iou
 from twinframe.tasks.twin import TwinConfig, make_twins
-from twinframe.flows.pipelines.slots import default_backend
 
 KNOWLEDGE = Path(__file__).resolve().parents[2] / "configs" / "knowledge"
 

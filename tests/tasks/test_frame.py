@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import PointCloud
+from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.tasks.frame import FrameConfig, fit_frame
 from twinframe.tasks.pictures.frame import frame_picture
-from twinframe.tasks.simulate.ground_truth import frame_matrix
 from twinframe.tasks.register.stage import Registration
+from twinframe.tasks.simulate.ground_truth import frame_matrix
 
 
 def _rot(axis, deg) -> np.ndarray:

@@ -5,7 +5,7 @@ import pytest
 
 from twinframe.core.errors import PipelineError
 from twinframe.tasks.interpret import InterpretConfig, interpret
-from twinframe.tasks.models.offline.knowledge import KnowledgeBase, KnowledgeInterpreter, DEFAULT_KNOWLEDGE_DIR
+from twinframe.tasks.models.offline.knowledge import DEFAULT_KNOWLEDGE_DIR, KnowledgeBase, KnowledgeInterpreter
 
 
 @pytest.fixture(scope="module")
@@ -17,9 +17,18 @@ def backend():
     ("please put a nail in the wall", "hammer_nail"),
     ("drive this nail into the board", "hammer_nail"),
     ("bang that tack into the fence", "hammer_nail"),
-    ("set the cup down on the desk", "mug_place"),
+    ("set the cup down on the desk", "cup_place"),        # a cup without a handle has a twin of its own
+    ("set the mug down on the desk", "mug_place"),
     ("put my coffee cup down on the counter", "mug_place"),
-    ("pour water into the cup", "mug_fill"),
+    ("pour water into the cup", "cup_fill"),
+    ("pour some milk into the glass", "glass_fill"),
+    ("put the soup bowl on the counter", "bowl_place"),
+    ("fry the sausages in the frying pan", "pan_fry"),
+    ("serve the omelette on the plate", "plate_serve"),
+    ("scoop a spoonful of flour", "spoon_scoop"),
+    ("ladle the broth into the bowl", "ladle_serve"),
+    ("pour the water out of the pitcher into the mug", "pitcher_pour"),
+    ("cut the bread on the plate", "knife_cut"),          # a plate named after the target is where, not what
     ("empty the mug into the sink", "mug_pour"),
     ("tighten this bolt", "screwdriver_screw"),
     ("drive the screw into the board", "screwdriver_screw"),

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
+from twinframe.hardware.arm.kinematics import BRANCH_NAMES, JOINT_LIMIT, TOO_FAR, fk, fk_points, ik, ik_tilted
 from twinframe.hardware.arm.model import load_arm_model
 from twinframe.hardware.arm.servo import servo_to_joint
-from twinframe.hardware.arm.kinematics import BRANCH_NAMES, JOINT_LIMIT, TOO_FAR, fk, fk_points, ik, ik_tilted
 
 
 @pytest.fixture(scope="module")

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from twinframe.core.errors import SafetyError
-from twinframe.hardware.arm.model import load_arm_model
 from twinframe.core.artifacts import ARTIFACT_TYPES, FeatureFrame
+from twinframe.core.errors import SafetyError
 from twinframe.hardware.arm.kinematics import fk
+from twinframe.hardware.arm.model import load_arm_model
 from twinframe.hardware.arm.safety import JointPlan, MotionConfig, check_commands, check_plan
 from twinframe.tasks.motion import plan_from_frame, plan_to_point
 

@@ -1,13 +1,13 @@
 """Overlays and the contact sheet: box in red, mask in blue, the chosen view framed."""
 import numpy as np
 
+from tests.tasks.feature_fixtures import spec_for, twins_for
 from twinframe.core.artifacts import Picture
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.detect import DetectConfig, detect
 from twinframe.tasks.pictures.overlays import contact_sheet, overlay
 from twinframe.tasks.score import ScoreConfig, score
 from twinframe.tasks.segment import SegmentConfig, segment
-from twinframe.flows.pipelines.slots import default_backend
-from tests.tasks.feature_fixtures import spec_for, twins_for
 
 KEY = ("screwdriver", "screw", "tip")
 

@@ -3,13 +3,13 @@ import numpy as np
 import open3d as o3d
 import pytest
 
-from twinframe.core.errors import PipelineError
+from tests.tasks.feature_fixtures import twins_for
 from twinframe.core.artifacts import CandidateScore, Masks, Scores, TwinFeature
+from twinframe.core.errors import PipelineError
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.models.offline.depth_lift import tool_mesh
 from twinframe.tasks.models.offline.procedural import raycasting_scene
 from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
-from twinframe.flows.pipelines.slots import default_backend
-from tests.tasks.feature_fixtures import twins_for
 
 HAMMER = ("hammer", "nail", "striking_face")
 

@@ -7,12 +7,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twinframe.core.errors import PipelineError
-from twinframe.tasks.shapes import catalog as shapes
 from twinframe.core.artifacts import ARTIFACT_TYPES, PointCloud
-from twinframe.tasks.simulate.capture import CaptureConfig, feature_samples, look_at_object2camera, simulate_capture, twin_feature_from_shape
+from twinframe.core.errors import PipelineError
 from twinframe.tasks.frame import FrameConfig, fit_frame
-from twinframe.tasks.register.stage import Registration, RegisterConfig, register
+from twinframe.tasks.register.stage import RegisterConfig, Registration, register
+from twinframe.tasks.shapes import catalog as shapes
+from twinframe.tasks.simulate.capture import (
+    CaptureConfig,
+    feature_samples,
+    look_at_object2camera,
+    simulate_capture,
+    twin_feature_from_shape,
+)
 
 CAPTURE = CaptureConfig(resolution_px=(480, 360))
 

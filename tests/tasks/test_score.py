@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from twinframe.core.errors import PipelineError
-from twinframe.core.artifacts import Masks, Scores
-from twinframe.tasks.score import ScoreConfig, score
-from twinframe.flows.pipelines.slots import default_backend
 from tests.tasks.feature_fixtures import spec_for, twins_for
+from twinframe.core.artifacts import Masks, Scores
+from twinframe.core.errors import PipelineError
+from twinframe.flows.pipelines.slots import default_backend
+from twinframe.tasks.score import ScoreConfig, score
 
 HAMMER = ("hammer", "nail", "striking_face")
 

@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
+from tests.tasks.feature_fixtures import spec_for, twins_for
 from twinframe.core.artifacts import Camera, Detections, TwinScene, TwinSet, TwinView, ViewBox
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.detect import DetectConfig, detect
 from twinframe.tasks.models.offline.grabcut import GrabCutSegmenter
 from twinframe.tasks.segment import SegmentConfig, segment
 from twinframe.tasks.simulate.ground_truth import mask_iou as iou
-from twinframe.flows.pipelines.slots import default_backend
-from tests.tasks.feature_fixtures import spec_for, twins_for
 
 
 def _synthetic(n_views=4):

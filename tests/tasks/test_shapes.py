@@ -4,12 +4,20 @@ import open3d as o3d
 import pytest
 
 from twinframe.core.errors import ConfigError
-from twinframe.tasks.shapes.catalog import (TARGET_CATEGORIES, TOOL_CATEGORIES, canonical_params, make_object, sample_params)
+from twinframe.tasks.shapes.catalog import (
+    TARGET_CATEGORIES,
+    TOOL_CATEGORIES,
+    canonical_params,
+    make_object,
+    sample_params,
+)
 
 TOOL_FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "screwdriver": ["tip"],
                  "knife": ["cutting_edge"], "spatula": ["blade"], "salt_shaker": ["dispensing_top"],
-                 "power_drill": ["chuck_tip"]}
-AIR_ORIGINS = {"opening"}          # feature origins that sit in the air by convention (rim circle centre)
+                 "power_drill": ["chuck_tip"], "bowl": ["bottom", "opening"], "cup": ["bottom", "opening"],
+                 "glass": ["bottom", "opening"], "pitcher": ["spout"], "spoon": ["scoop"], "ladle": ["scoop"],
+                 "frying_pan": ["cooking_surface"], "plate": ["serving_surface", "top"]}
+AIR_ORIGINS = {"opening", "scoop"}   # feature origins that sit in the air by convention (rim circle centre)
 
 
 def _part_scene(mesh, part):

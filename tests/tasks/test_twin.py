@@ -6,16 +6,17 @@ import pytest
 import trimesh
 from pydantic import ValidationError
 
-from twinframe.core.errors import ConfigError
 from twinframe.core.artifacts import TaskSpec, TwinSet
+from twinframe.core.errors import ConfigError
+from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.models.offline.procedural import ProceduralTwin, raycasting_scene
 from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
 from twinframe.tasks.twin import TwinConfig, make_twins
-from twinframe.flows.pipelines.slots import default_backend
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
-                 "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex"}
-CONTACT = {"nail", "table", "screw", "bread", "pancake", "wood_board"}     # relations where the feature touches
+                 "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex",
+                 "spout": "vertex", "scoop": "plane", "cooking_surface": "plane", "serving_surface": "plane"}
+CONTACT = {"nail", "table", "screw", "bread", "pancake", "wood_board", "egg"}     # relations where the feature touches
 
 
 def spec_for(tool, target, feature_key):

@@ -5,8 +5,15 @@ import numpy as np
 import pytest
 
 from twinframe.core.errors import PipelineError
-from twinframe.tasks.wheel import (NOT_RECOGNIZED, QUADRANT_LABELS, WheelConfig, normalize_quadrant, quadrant_axes,
-                         quadrant_centroid, quadrant_of_angle)
+from twinframe.tasks.wheel import (
+    NOT_RECOGNIZED,
+    QUADRANT_LABELS,
+    WheelConfig,
+    normalize_quadrant,
+    quadrant_axes,
+    quadrant_centroid,
+    quadrant_of_angle,
+)
 
 
 @pytest.mark.parametrize("answer,label", [

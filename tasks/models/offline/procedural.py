@@ -38,6 +38,14 @@ PART_COLOURS: dict[str, tuple[float, float, float]] = {
     "crust": (0.72, 0.48, 0.22), "pancake": (0.86, 0.66, 0.36), "plate": (0.35, 0.45, 0.56),
     "board": (0.80, 0.62, 0.40), "water": (0.62, 0.80, 0.95), "coffee": (0.36, 0.22, 0.12),
     "salt": (0.95, 0.95, 0.93),
+    "bowl_foot": (0.45, 0.30, 0.55), "bowl_wall": (0.55, 0.70, 0.75), "bowl_rim": (0.50, 0.25, 0.60),
+    "cup_base": (0.80, 0.62, 0.36), "cup_wall": (0.25, 0.45, 0.65), "cup_rim": (0.74, 0.16, 0.14),
+    "glass_base": (0.80, 0.62, 0.36), "glass_wall": (0.45, 0.68, 0.70), "glass_rim": (0.74, 0.16, 0.14),
+    "pitcher_body": (0.30, 0.45, 0.68), "spout": (0.88, 0.60, 0.20), "pitcher_handle": (0.30, 0.45, 0.68),
+    "scoop": (0.74, 0.76, 0.79), "spoon_handle": (0.45, 0.33, 0.22), "ladle_handle": (0.18, 0.18, 0.19),
+    "pan_floor": (0.22, 0.22, 0.24), "pan_wall": (0.62, 0.30, 0.18), "pan_handle": (0.10, 0.10, 0.10),
+    "egg_white": (0.96, 0.94, 0.86), "egg_yolk": (0.98, 0.72, 0.10),
+    "plate_foot": (0.70, 0.72, 0.74), "plate_well": (0.30, 0.55, 0.40), "plate_rim": (0.35, 0.45, 0.56),
 }
 # Per tool, colours that differ from the shared table above (a red screwdriver handle, a yellow drill).
 TOOL_COLOURS: dict[str, dict[str, tuple[float, float, float]]] = {

@@ -111,6 +111,51 @@ def _drill_board(tool, target, gap):
     return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (-1, 0, 0))
 
 
+def _stand_on_table(tool, target, gap):
+    """A vessel's bottom on the table top, near its front edge (-Y), as a person sets it down."""
+    t2s = np.eye(4)
+    a = _anchor(target, "top", t2s)
+    tw = 0.5 * np.ptp(target.vertices[:, 1])
+    R = 0.5 * tool.features["bottom"].extent_m
+    origin = a[:3, 3] + np.array([0.0, -(tw - 1.6 * R), gap])
+    return t2s, frame(origin, -a[:3, 2], (np.cos(np.radians(30)), np.sin(np.radians(30)), 0))
+
+
+def _on_food(tool, target, gap):
+    """A pan's cooking surface or a plate's serving surface under the food lying at the origin."""
+    return np.eye(4), frame((0.0, 0.0, -gap), (0, 0, 1), (1, 0, 0))
+
+
+def _scoop_in_bowl(tilt_deg: float):
+    """A spoon's or ladle's scoop in a bowl, just above its floor, tipped by tilt_deg so that the handle
+    rises over the bowl's rim on the -X side."""
+    def place(tool, target, gap):
+        t = np.radians(tilt_deg)
+        f = tool.features["scoop"]
+        depth = float(f.feature2object[2, 3] - tool.vertices[tool.part == f.part][:, 2].min())
+        floor = float(target.features["bottom"].feature2object[2, 3]) + 0.006
+        half = 0.5 * float(np.ptp(tool.vertices[tool.part == f.part][:, 0]))
+        origin = (0.0, 0.0, floor + depth + half * np.sin(t) + 0.006 + gap)
+        return np.eye(4), frame(origin, (np.sin(t), 0, np.cos(t)), (np.cos(t), 0, -np.sin(t)))
+    return place
+
+
+def _pitcher_mug(tool, target, gap):
+    """The pitcher tipped forward over the mug, its spout's lip above and behind the mug's opening."""
+    H = float(target.features["opening"].feature2object[2, 3])
+    phi = np.radians(35)
+    lip = (-0.02 - gap, 0.0, H + 0.05)
+    return np.eye(4), frame(lip, (np.cos(phi), 0, -np.sin(phi)), (np.sin(phi), 0, np.cos(phi)))
+
+
+def _water_from_spout(tool_s, target_s, feature2scene):
+    """A stream leaving the spout's lip along the pouring direction and falling into the target's opening."""
+    p0, d0 = feature2scene[:3, 3], feature2scene[:3, 2]
+    p1 = target_s.features["opening"].feature2object[:3, 3] + np.array([0.0, 0.0, 0.002])
+    c = p0 + d0 * 0.5 * np.linalg.norm(p1 - p0)
+    return [("water", tube(_bezier(p0, c, p1), np.linspace(0.0028, 0.002, 16), 10))]
+
+
 def _bezier(p0, c, p1, n: int = 16) -> np.ndarray:
     t = np.linspace(0, 1, n)[:, None]
     return (1 - t) ** 2 * p0 + 2 * (1 - t) * t * c + t ** 2 * p1
@@ -169,5 +214,16 @@ RELATIONS: dict[tuple[str, str, str], Relation] = {
         Relation("spatula", "pancake", "blade", _spatula_pancake, 38.0, -90.0, 0.45, 0.3),
         Relation("salt_shaker", "plate", "dispensing_top", _salt_plate, 4.0, -90.0, 1.0, 0.3, _salt_onto_plate),
         Relation("power_drill", "wood_board", "chuck_tip", _drill_board, 15.0, -90.0, 0.45, 0.3),
+        Relation("bowl", "table", "bottom", _stand_on_table, 9.0, -90.0, 0.75, 0.9),
+        Relation("bowl", "bottle", "opening", _mug_bottle, 8.0, -90.0, 0.95, 0.3, _water_into_mug),
+        Relation("cup", "table", "bottom", _stand_on_table, 9.0, -90.0, 0.75, 0.9),
+        Relation("cup", "bottle", "opening", _mug_bottle, 22.0, -90.0, 0.95, 0.3, _water_into_mug),
+        Relation("glass", "table", "bottom", _stand_on_table, 9.0, -90.0, 0.75, 0.9),
+        Relation("glass", "bottle", "opening", _mug_bottle, 22.0, -90.0, 0.95, 0.3, _water_into_mug),
+        Relation("pitcher", "mug", "spout", _pitcher_mug, 15.0, -90.0, 0.4, 0.2, _water_from_spout),
+        Relation("spoon", "bowl", "scoop", _scoop_in_bowl(30.0), 55.0, 0.0, 0.5, 0.2),
+        Relation("ladle", "bowl", "scoop", _scoop_in_bowl(10.0), 55.0, 0.0, 0.5, 0.2),
+        Relation("frying_pan", "egg", "cooking_surface", _on_food, 50.0, -90.0, 0.6, 0.2),
+        Relation("plate", "egg", "serving_surface", _on_food, 50.0, -90.0, 0.7, 0.2),
     )
 }
