@@ -27,6 +27,8 @@ class FrameConfig(BaseModel):
     max_refit_deg: float = Field(15.0, gt=0.0, le=90.0)   # a refit turning z farther from the prior is not trusted
     min_points: int = Field(12, ge=3)                     # fewer labelled points: the frame is the prior's
     seen_share: float = Field(0.8, ge=0.0, le=1.0)        # plane: a patch seen over less of its span keeps the prior's centre
+    elongation: float = Field(1.1, gt=1.0)                # plane: a footprint this much longer than wide is cut ...
+    wide_fraction: float = Field(0.7, gt=0.0, le=1.0)     # ... to its slices at least this share of its widest
     edge_band_m: float = Field(0.004, gt=0.0)             # edge: real points this close to the blade's plane count
     edge_depth_m: float = Field(0.024, gt=0.0)            # edge: ... and this close to the prior's line along z
     edge_step_m: float = Field(0.004, gt=0.0)             # edge: the profile stepping back this much ends the edge
@@ -65,10 +67,16 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         support = min(1.0, len(pts) / max(cfg.min_points, 1))
         return _frame(prior, feature_type, 0.5 * fit_quality * support, len(pts), 0.0, extent)
     if feature_type == "plane":
-        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, getattr(reg, "patch_seen_share", (1.0, 1.0)), cfg)
+        every_nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)
+        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, getattr(reg, "patch_seen_share", (1.0, 1.0)), cfg,
+                                                        every, every_nrm)
         extent = extent_fit or extent
     elif feature_type == "edge":
         T, residual, agree, n_used, extent_fit = _edge(pts, every, prior, extent, cfg)
+        if agree >= 1.0 and n_used >= cfg.min_points:        # again along the line found: a prior askew of the
+            T2, r2, a2, n2, e2 = _edge(pts, every, T, extent_fit, cfg)   # blade sees only part of a long edge
+            if a2 >= 1.0 and e2 >= extent_fit and _angle(T2[:3, 0], prior[:3, 0]) <= cfg.max_refit_deg:
+                T, residual, agree, n_used, extent_fit = T2, r2, a2, n2, e2
         extent = extent_fit or extent
     else:
         T, residual, agree, n_used = _vertex(pts, every, prior, np.asarray(getattr(reg, "tip_offset_m", (0, 0, 0)), float), cfg)
@@ -78,7 +86,7 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     return _frame(T, feature_type, confidence, n_used, residual, extent)
 
 
-def _plane(pts, nrm, prior, seen_share, cfg):
+def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
     z0, o0 = prior[:3, 2], prior[:3, 3]
     cand = pts
     if nrm is not None:
@@ -97,6 +105,11 @@ def _plane(pts, nrm, prior, seen_share, cfg):
         c = o0 + z0 * np.median(d)
         w = np.abs(d - np.median(d)) < 3 * cfg.plane_inlier_m
     inl = cand[w > 0.5] if (w > 0.5).sum() >= cfg.min_points else cand
+    if every is not None and every_nrm is not None and len(inl) >= cfg.min_points:
+        grown = _grow_face(inl, every, every_nrm, z, c, 3.0 * cfg.plane_inlier_m, cfg.normal_agreement_deg)
+        union = np.unique(np.concatenate([cand, grown]), axis=0)
+        if len(union) > len(cand):
+            cand = union
     x = orthogonal_unit(prior[:3, 0], z)
     y = np.cross(z, x)
     # the patch's footprint: the face itself when it is well seen, else every labelled point (a thin
@@ -104,13 +117,26 @@ def _plane(pts, nrm, prior, seen_share, cfg):
     foot = cand if len(cand) >= max(cfg.min_points, 0.3 * len(pts)) else pts
     rel = foot - c
     u, v = rel @ x, rel @ y
-    lo_u, hi_u = np.percentile(u, [1, 99])
-    lo_v, hi_v = np.percentile(v, [1, 99])
+    # an elongated footprint is cut to its wide part: a blade ends where it narrows into its neck
+    # (labels that ran on along a flat shank toward the handle); a round face is cut symmetrically
+    wide, along = np.ones(len(foot), bool), None
+    span_u, span_v = (float(np.subtract(*np.percentile(a, [98, 2]))) for a in (u, v))
+    if span_u > cfg.elongation * span_v:
+        wide, along = _wide_part(u, v, cfg.wide_fraction), 0
+    elif span_v > cfg.elongation * span_u:
+        wide, along = _wide_part(v, u, cfg.wide_fraction), 1
+    lo_u, hi_u = np.percentile(u[wide], [1, 99])
+    lo_v, hi_v = np.percentile(v[wide], [1, 99])
     extent = float(max(hi_u - lo_u, hi_v - lo_v))
+    if not wide.all() and foot is cand:
+        cand = cand[wide]
     # where the twin says the sensor sees only part of the patch along an axis (a bottom seen from the
-    # side), the middle of the seen points is biased: the registration's coordinate is kept along it
-    mid_u = 0.5 * (lo_u + hi_u) if seen_share[0] >= cfg.seen_share else float((o0 - c) @ x)
-    mid_v = 0.5 * (lo_v + hi_v) if seen_share[1] >= cfg.seen_share else float((o0 - c) @ y)
+    # side), the middle of the seen points is biased: the registration's coordinate is kept along it;
+    # along a blade that narrows, the centre is its area's centre (the mean of its evenly spread points)
+    mid_u = 0.5 * (lo_u + hi_u) if along != 0 else float(np.mean(u[wide]))
+    mid_v = 0.5 * (lo_v + hi_v) if along != 1 else float(np.mean(v[wide]))
+    mid_u = mid_u if seen_share[0] >= cfg.seen_share else float((o0 - c) @ x)
+    mid_v = mid_v if seen_share[1] >= cfg.seen_share else float((o0 - c) @ y)
     origin = c + x * mid_u + y * mid_v
     # the plane that touches the object at its outermost layer (a mug's foot ring round a recessed
     # bottom, a crowned striking face): the outer layer's plane when it spans the patch, its offset always
@@ -134,6 +160,55 @@ def _plane(pts, nrm, prior, seen_share, cfg):
     return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(inl), extent
 
 
+def _grow_face(seed: np.ndarray, every: np.ndarray, normals: np.ndarray, z: np.ndarray, c: np.ndarray,
+               tol_m: float, agreement_deg: float) -> np.ndarray:
+    """The real points of the face that `seed` (K, 3) lies on: every point within tol_m of the plane (z, c)
+    whose normal is within agreement_deg of it (either side: a thin blade may be seen from behind) and that
+    is linked to the seed by steps of a few point spacings. Labels carried from a twin cover the twin's
+    face; the real face may reach farther."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    on = (np.abs((every - c) @ z) < tol_m) & (np.abs(normals @ z) > np.cos(np.radians(agreement_deg)))
+    pts = np.concatenate([seed, every[on]])
+    if len(pts) > 400000 or len(seed) < 3:
+        return np.zeros((0, 3))
+    tree = cKDTree(pts)
+    spacing = float(np.median(tree.query(seed[: min(len(seed), 500)], k=2)[0][:, 1]))
+    radius = float(np.clip(3.0 * spacing, 0.002, 0.008))
+    pairs = tree.query_pairs(radius, output_type="ndarray")
+    n = len(pts)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    linked = np.isin(label, np.unique(label[: len(seed)]))
+    linked[: len(seed)] = False
+    return pts[linked]
+
+
+def _wide_part(u: np.ndarray, v: np.ndarray, fraction: float) -> np.ndarray:
+    """(N,) bool: the points of the contiguous run of slices along u, from the widest slice on, whose
+    width across (spread of v) is at least `fraction` of the widest's."""
+    width = max(0.003, float(np.ptp(u)) / 30.0)
+    bins = np.floor((u - u.min()) / width).astype(np.int64)
+    span = np.full(bins.max() + 1, np.nan)
+    for b in np.unique(bins):
+        vb = v[bins == b]
+        if len(vb) >= 3:
+            span[b] = np.subtract(*np.percentile(vb, [98, 2]))
+    if not np.isfinite(span).any():
+        return np.ones(len(u), bool)
+    best = int(np.nanargmax(span))
+    ok = ~(span < fraction * span[best])          # empty slices (slots, dropout) do not end the run
+    lo = hi = best
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < len(span) - 1 and ok[hi + 1]:
+        hi += 1
+    keep = (bins >= lo) & (bins <= hi)
+    return keep if keep.sum() >= 10 else np.ones(len(u), bool)
+
+
 def _edge(pts, every, prior, extent, cfg):
     """The edge from the real points along the prior's line: the run of the object's outermost profile
     (seen along z) that stays level with the line; it ends where the profile steps back (a handle,
@@ -142,8 +217,11 @@ def _edge(pts, every, prior, extent, cfg):
     y0 = np.cross(z0, x0)
     rel = every - o0
     tau, zeta, eta = rel @ x0, rel @ z0, rel @ y0
-    half = max(1.6 * extent, 0.02)       # the real edge may be much longer than the twin's, the prior off along it
-    near = (np.abs(eta) < cfg.edge_band_m) & (np.abs(tau) < half) & (np.abs(zeta) < cfg.edge_depth_m)
+    half = max(3.0 * extent, 0.06)       # the real edge may be much longer than the twin's, the prior off along it
+    # across the line: the blade's depth inward, and farther outward, where an edge that curves up into
+    # its tip runs (nothing else of the tool lies beyond its edge)
+    near = (np.abs(eta) < cfg.edge_band_m) & (np.abs(tau) < half) & (zeta > -cfg.edge_depth_m) \
+        & (zeta < 2.5 * cfg.edge_depth_m)
     if near.sum() < cfg.min_points:
         return prior, 0.0, 0.5, int(near.sum()), float(extent)
     tau, zeta, eta = tau[near], zeta[near], eta[near]
@@ -161,30 +239,37 @@ def _edge(pts, every, prior, extent, cfg):
         centre_bins = np.isfinite(outer)
     level = float(np.nanmedian(outer[centre_bins]))
     blade_side = float(np.nanmedian(side[centre_bins]))
-    # a bin is on the edge when its outermost points are level with the line and its surface lies in the
-    # blade's plane (a handle as low as the edge is thicker: its surface lies off that plane)
-    on_edge = (np.isfinite(outer) & (np.abs(outer - level) < cfg.edge_step_m)
-               & (np.abs(side - blade_side) < cfg.edge_band_m / 3.0))
+    # the run follows the profile from bin to bin: a real edge curves up into its tip and its blade may lie
+    # a little askew of the prior's plane, so each bin is compared with the last one on the edge; the run
+    # ends where the profile steps back or the surface jumps off the blade's plane (a bolster, a handle)
+    # or the points end (the tip)
     start = int(np.clip(-lo_bin, 0, len(outer) - 1))
-    if not on_edge[start]:
-        cands = np.flatnonzero(on_edge)
+    level_ok = np.isfinite(outer) & (np.abs(outer - level) < cfg.edge_step_m) \
+        & (np.abs(side - blade_side) < cfg.edge_band_m / 3.0)
+    if not level_ok[start]:
+        cands = np.flatnonzero(level_ok)
         if not len(cands):
             return prior, 0.0, 0.5, int(near.sum()), float(extent)
         start = int(cands[np.argmin(np.abs(cands - start))])
     first, last = start, start
+    reach = max(1, int(np.ceil(2.0 * cfg.edge_step_m / width)))     # bins over which a step is judged
     for step in (-1, 1):
-        k, gap = start, 0
+        k, gap, kept = start, 0, [start]
         while 0 <= k + step < len(outer) and gap <= 2:
             k += step
-            if on_edge[k]:
-                gap = 0
-                first, last = min(first, k), max(last, k)
-            elif np.isfinite(outer[k]) and (outer[k] < level - cfg.edge_step_m
-                                            or abs(side[k] - blade_side) >= cfg.edge_band_m / 3.0):
-                break                                    # the profile steps back or thickens: a handle
-            else:
+            if not np.isfinite(outer[k]):
                 gap += 1
-    run = (bins - lo_bin >= first) & (bins - lo_bin <= last) & (zeta > level - cfg.edge_step_m)
+                continue
+            recent = kept[-reach:]
+            jump = abs(outer[k] - _extrapolate(kept[-3 * reach:], outer, k)) >= cfg.edge_step_m \
+                or abs(side[k] - np.median(side[recent])) >= 0.75 * cfg.edge_band_m \
+                or abs(outer[k] - level) >= 2.5 * cfg.edge_depth_m
+            if jump:
+                break                                    # the profile steps back or thickens: a handle
+            gap = 0
+            kept.append(k)
+            first, last = min(first, k), max(last, k)
+    run = (bins - lo_bin >= first) & (bins - lo_bin <= last) & (zeta > outer[bins - lo_bin] - cfg.edge_step_m)
     strip = every[near][run]
     if len(strip) < 3:
         return prior, 0.0, 0.5, len(strip), float(extent)
@@ -198,12 +283,38 @@ def _edge(pts, every, prior, extent, cfg):
     y = np.cross(z, x)
     t = (strip - c) @ x
     lo, hi = float(t.min()), float(t.max())
-    mid = 0.5 * (lo + hi)
+    mid, arc = _arc_middle(t, (strip - c) @ z, width)
     slab = np.abs(t - mid) < max(0.05 * (hi - lo), 0.003)
     zz = (strip[slab] - c) @ z if slab.sum() >= 3 else (strip - c) @ z
     origin = c + x * mid + z * np.percentile(zz, 90) + y * float((o0 - c) @ y)
     residual = float(np.std(zz))
-    return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(strip), hi - lo
+    return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(strip), max(arc, hi - lo)
+
+
+def _extrapolate(idx: list[int], values: np.ndarray, k: int) -> float:
+    """values at bin k as the line through the last bins idx continues (their median when too few): an edge
+    curving smoothly into its tip follows it, a step does not."""
+    if len(idx) < 4:
+        return float(np.median(values[idx]))
+    slope, icpt = np.polyfit(np.asarray(idx, float), values[idx], 1)
+    return float(slope * k + icpt)
+
+
+def _arc_middle(t: np.ndarray, h: np.ndarray, width: float) -> tuple[float, float]:
+    """Where along t the outermost profile h(t) of an edge strip is halfway along its length (an edge that
+    curves into its tip is longer than its chord), and that length."""
+    bins = np.floor((t - t.min()) / width).astype(np.int64)
+    idx = np.unique(bins)
+    pos = np.array([t[bins == b].mean() for b in idx])
+    top = np.array([np.percentile(h[bins == b], 90) for b in idx])
+    if len(idx) < 3:
+        return 0.5 * float(t.min() + t.max()), float(np.ptp(t))
+    top = np.convolve(np.pad(top, 1, mode="edge"), np.ones(3) / 3, mode="valid")   # noise is not length
+    pos = np.concatenate([[t.min()], pos, [t.max()]])
+    top = np.concatenate([[top[0]], top, [top[-1]]])
+    seg = np.hypot(np.diff(pos), np.diff(top))
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    return float(np.interp(0.5 * cum[-1], cum, pos)), float(cum[-1])
 
 
 def _vertex(pts, every, prior, tip_offset, cfg):

@@ -184,11 +184,13 @@ def carry_frame(twin2cloud: np.ndarray, feature2twin: np.ndarray, feature_type: 
     return frame_from_axes(origin, z, x)
 
 
-def _patch_view(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+def _patch_view(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray,
+                thin_m: float = 0.004) -> tuple[tuple[float, float], tuple[float, float]]:
     """The twin's feature patch facing the feature's z: its span along the frame's x and y (cloud metres), and
     the share of each span that the part the sensor would see under twin2cloud T (4, 4) covers."""
     lab = tw.label == 1
-    face = lab & (tw.normals @ feature2twin[:3, 2] > np.cos(np.radians(30)))
+    z = feature2twin[:3, 2]
+    face = lab & (tw.normals @ z > np.cos(np.radians(30)))
     sel = face if face.sum() >= 10 else lab
     if sel.sum() < 3:
         return (0.0, 0.0), (0.0, 0.0)
@@ -197,6 +199,14 @@ def _patch_view(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray) -> tupl
     uv = np.stack([rel @ feature2twin[:3, 0], rel @ feature2twin[:3, 1]], 1)
     pose = similar(T[:3, :3], T[:3, 3])
     seen = camera_weights(pose, tw.scene, pts, nrm)[0] > 0.3
+    # a thin feature (a blade) seen from behind shows the same outline through its back face
+    back = lab & (tw.normals @ z < -np.cos(np.radians(30))) & ((tw.points - feature2twin[:3, 3]) @ z > -thin_m)
+    if seen.sum() < 10 and back.sum() >= 10:
+        b_rel = tw.points[back] - feature2twin[:3, 3]
+        b_seen = camera_weights(pose, tw.scene, tw.points[back], tw.normals[back])[0] > 0.3
+        if b_seen.sum() >= 10:
+            uv_b = np.stack([b_rel @ feature2twin[:3, 0], b_rel @ feature2twin[:3, 1]], 1)
+            uv, seen = np.concatenate([uv, uv_b]), np.concatenate([seen, b_seen])
     lo, hi = np.percentile(uv, 1, axis=0), np.percentile(uv, 99, axis=0)
     if seen.sum() >= 10:
         vlo, vhi = np.percentile(uv[seen], 1, axis=0), np.percentile(uv[seen], 99, axis=0)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.artifacts import PointCloud
+from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.tasks.frame import FrameConfig, fit_frame
 from twinframe.tasks.pictures.frame import frame_picture
-from twinframe.tasks.simulate.ground_truth import frame_matrix
 from twinframe.tasks.register.stage import Registration
+from twinframe.tasks.simulate.ground_truth import frame_matrix
 
 
 def _rot(axis, deg) -> np.ndarray:
@@ -94,6 +94,57 @@ def test_edge_refit_finds_the_midpoint_of_a_blade_longer_than_the_twin_said():
     assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.003
     assert _angle(frame.x_axis, truth[:3, 0]) < 2.0
     assert abs(frame.extent_m - 0.12) < 0.01
+
+
+@pytest.mark.parametrize("seed", [4, 5, 6])
+def test_edge_follows_a_blade_that_curves_up_into_its_tip_and_stops_at_the_handle(seed):
+    rng = np.random.default_rng(seed)
+    truth = frame_matrix([0.0, 0.0, 0.5], [0, 1.0, 0], [1.0, 0, 0])
+    L = 0.14
+    x = rng.uniform(0.0, L, 4000)
+    rise = np.where(x > 0.09, 0.4 * (x - 0.09) ** 2 / 0.05, 0.0)            # the belly curving up to the tip
+    h = rng.uniform(0.0, 0.03, 4000)
+    edge = np.stack([x, -rise - h, rng.normal(0, 0.0004, 4000)], 1)         # (x, height toward the edge, across)
+    hx = rng.uniform(-0.1, 0.0, 1500)                                        # a handle stepping back by 9 mm
+    handle = np.stack([hx, -0.009 - rng.uniform(0, 0.02, 1500), rng.normal(0, 0.0004, 1500)], 1)
+    local = np.concatenate([edge, handle])
+    xs = np.linspace(0, L, 2000)
+    prof = -np.where(xs > 0.09, 0.4 * (xs - 0.09) ** 2 / 0.05, 0.0)
+    arc = np.concatenate([[0], np.cumsum(np.hypot(np.diff(xs), np.diff(prof)))])
+    mid_x = float(np.interp(arc[-1] / 2, arc, xs))
+    mid = np.array([mid_x, float(np.interp(mid_x, xs, prof)), 0.0])
+    to_world = np.stack([truth[:3, 0], truth[:3, 2], -truth[:3, 1]], 1)
+    pts = local @ to_world.T + truth[:3, 3]
+    labels = ((np.abs(local[:, 0] - 0.04) < 0.02) & (local[:, 1] > -0.006)).astype(int)  # the twin's short strip
+    prior = truth.copy()
+    prior[:3, 3] = truth[:3, 3] + to_world @ [0.04, 0.0, 0.0]
+    frame = fit_frame(_registration(pts, None, labels, prior, extent=0.04), "edge", FrameConfig())
+    want = to_world @ mid + truth[:3, 3]
+    assert np.linalg.norm(np.array(frame.origin) - want) < 0.006
+    assert frame.extent_m > 0.12
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_plane_grows_over_the_real_blade_and_stops_where_it_narrows_into_its_neck(seed):
+    rng = np.random.default_rng(seed)
+    truth = frame_matrix([0.0, 0.0, 0.45], [0.1, -0.2, -1.0], [1, 0, 0])
+    # a blade 80 mm long tapering from 75 to 60 mm wide, then a flat neck 20 mm wide and 50 mm long
+    u = rng.uniform(-0.09, 0.04, 20000)
+    half = np.where(u > -0.04, 0.03 + 0.0075 * (u + 0.04) / 0.08, 0.01)
+    v = rng.uniform(-1, 1, 20000) * half
+    keep = rng.random(20000) < half / 0.0375
+    local = np.stack([u, v, rng.normal(0, 0.0004, 20000)], 1)[keep]
+    pts = local @ truth[:3, :3].T + truth[:3, 3]
+    nrm = np.tile(truth[:3, 2], (len(pts), 1))
+    blade = local[:, 0] > -0.04
+    want_u = float(local[blade, 0].mean())
+    labels = ((np.abs(local[:, 0] + 0.02) < 0.035)).astype(int)              # the twin's shorter blade, off centre
+    prior = truth.copy()
+    prior[:3, 3] = truth[:3, 3] + truth[:3, 0] * -0.02
+    frame = fit_frame(_registration(pts, nrm, labels, prior), "plane", FrameConfig())
+    got = (np.array(frame.origin) - truth[:3, 3]) @ truth[:3, :3]
+    assert abs(got[0] - want_u) < 0.004
+    assert abs(got[1]) < 0.003 and abs(got[2]) < 0.0015
 
 
 def test_vertex_refit_slides_along_the_axis_to_the_real_tip():
