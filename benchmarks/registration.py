@@ -11,6 +11,8 @@ FPFH + RANSAC + ICP, the paper's method as written, and the project's default. V
 
     python benchmarks/registration.py            # 30 variants per feature, about 12 minutes on 2 cores
     python benchmarks/registration.py --quick    # 8 variants per feature
+    python benchmarks/registration.py --variants 0 --hidden 0 --real-poses 0 --full-resolution
+                                                 # register + frame on 2-million-point captures only
 """
 from __future__ import annotations
 
@@ -47,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of " + ",".join(METHODS))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--failures", action="store_true", help="list the default method's failed cases")
+    ap.add_argument("--full-resolution", action="store_true",
+                    help="also time register + frame on 2-million-point captures and compare their accuracy")
     args = ap.parse_args(argv)
     n_var = args.variants or (8 if args.quick else 30)
     n_real = args.real_poses or (3 if args.quick else 8)
@@ -90,13 +94,19 @@ def main(argv: list[str] | None = None) -> int:
               f"{hidden_summary['n_hidden']} views; feature seen in random views: {hidden_summary['seen']:.2f} over "
               f"{hidden_summary['n_seen']}")
     icp = summary.get("icp", {"success": float("nan")})["success"]
+    full = ""
+    if args.full_resolution:
+        f = _time_full_resolution()
+        full = (f" seconds_2m={f['seconds']:.3f} success_2m={f['success']:.4f} success_2m_base={f['success_base']:.4f} "
+                f"position_median_2m_m={f['pos_med']:.5f}")
     print(f"RESULT registration success={d['success']:.4f} position_median_m={d['pos_med']:.5f} "
-          f"angle_median_deg={d['ang_med']:.3f} icp_success={icp:.4f} seconds_50k={seconds_50k:.3f}")
+          f"angle_median_deg={d['ang_med']:.3f} icp_success={icp:.4f} seconds_50k={seconds_50k:.3f}{full}")
     return 0
 
 
-def make_case(kind: str, name: str, key: str, index: int, views: str, resolution=(640, 480)):
-    """(twin, cloud, feature2cloud ground truth (4, 4), tolerance m, feature type, feature seen)."""
+def make_case(kind: str, name: str, key: str, index: int, views: str, resolution=(640, 480), with_pose=False):
+    """(twin, cloud, feature2cloud ground truth (4, 4), tolerance m, feature type, feature seen), and with
+    with_pose also the mesh and its object2camera (4, 4)."""
     import open3d as o3d
 
     from twinframe.tasks.shapes import catalog as shapes
@@ -133,6 +143,8 @@ def make_case(kind: str, name: str, key: str, index: int, views: str, resolution
                             o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
         seen = visible_fraction(scene, o2c, probes) >= cfg.min_feature_visible
     cloud = simulate_capture(mesh, o2c, cfg)
+    if with_pose:
+        return twin, cloud, o2c @ f2o, max(0.005, 0.1 * extent), ftype, seen, mesh, o2c
     return twin, cloud, o2c @ f2o, max(0.005, 0.1 * extent), ftype, seen
 
 
@@ -262,6 +274,57 @@ def _time_50k(target: int = 50000, repeats: int = 3) -> tuple[float, float]:
         sizes.append(len(cloud.points))
         print(f"  50k timing {cat:12s} {len(cloud.points):6d} points: {per_cat[-1]:.2f} s")
     return float(np.median(per_cat)), float(np.median(sizes))
+
+
+def _time_full_resolution(target: int = 2_000_000, seeds=(901,)) -> dict:
+    """register + frame (with the registration's byte round trip, as between two stages) on captures of
+    `target` points: each a normal capture's view sampled again and again at sub-pixel offsets (the
+    camera turned by under a pixel, its noise and dropout drawn afresh), as a full-resolution sensor sees
+    it. Reports the median seconds and the success on these captures and on the normal-resolution
+    capture of the same view (accuracy must not change)."""
+    from twinframe.core.artifacts import PointCloud
+    from twinframe.tasks.frame import FrameConfig, fit_frame
+    from twinframe.tasks.register.stage import RegisterConfig, Registration, register
+    from twinframe.tasks.simulate.capture import CaptureConfig, simulate_capture
+
+    secs, ok, ok_base, pos_all = [], [], [], []
+    print(f"\nregister + frame on {target / 1e6:.0f}M-point captures")
+    for cat, keys in FEATURES.items():
+        for seed in seeds:
+            twin, cloud, G, tol, ftype, _, mesh, o2c = make_case("procedural", cat, keys[0], seed, "seen",
+                                                                  (1280, 960), with_pose=True)
+            rng = np.random.default_rng(seed)
+            f_px = 0.5 * 2560 / np.tan(np.radians(30.0))
+            parts = [np.asarray(cloud.points)]
+            while sum(len(p) for p in parts) < target:
+                turn = _small_rotation(rng.normal(0, 0.5 / f_px, 3))      # under a pixel
+                J = np.eye(4)
+                J[:3, :3] = turn
+                c = simulate_capture(mesh, J @ o2c, CaptureConfig(resolution_px=(2560, 1920),
+                                                                  seed=int(rng.integers(2 ** 31))))
+                parts.append(np.asarray(c.points) @ turn)               # back into the first camera's frame
+            dense = PointCloud(np.concatenate(parts)[:target])
+            for pc, sink in ((cloud, ok_base), (dense, ok)):
+                t = time.perf_counter()
+                reg = Registration.from_parts(register(twin, pc, RegisterConfig()).parts())
+                F = fit_frame(reg, ftype, FrameConfig()).matrix()
+                dt = time.perf_counter() - t
+                pos = float(np.linalg.norm(F[:3, 3] - G[:3, 3]))
+                ang = float(np.degrees(np.arccos(np.clip(F[:3, 2] @ G[:3, 2], -1.0, 1.0))))
+                sink.append(pos <= tol and ang <= 10.0)
+                if pc is dense:
+                    secs.append(dt)
+                    pos_all.append(pos)
+                print(f"  {cat:12s} {seed} {len(pc.points):8d} points: {dt:5.2f} s, position {pos * 1000:5.1f} mm, "
+                      f"axis {ang:4.1f} deg {'ok' if sink[-1] else 'MISS'}")
+    return {"seconds": float(np.median(secs)), "success": float(np.mean(ok)), "success_base": float(np.mean(ok_base)),
+            "pos_med": float(np.median(pos_all))}
+
+
+def _small_rotation(w: np.ndarray) -> np.ndarray:
+    th = float(np.linalg.norm(w))
+    K = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]]) / max(th, 1e-12)
+    return np.eye(3) + np.sin(th) * K + (1 - np.cos(th)) * K @ K
 
 
 def _circle(xy: np.ndarray) -> tuple[float, float, float]:

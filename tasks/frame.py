@@ -107,9 +107,8 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
     inl = cand[w > 0.5] if (w > 0.5).sum() >= cfg.min_points else cand
     if every is not None and every_nrm is not None and len(inl) >= cfg.min_points:
         grown = _grow_face(inl, every, every_nrm, z, c, 3.0 * cfg.plane_inlier_m, cfg.normal_agreement_deg)
-        union = np.unique(np.concatenate([cand, grown]), axis=0)
-        if len(union) > len(cand):
-            cand = union
+        if grown is not None:
+            cand = grown
     x = orthogonal_unit(prior[:3, 0], z)
     y = np.cross(z, x)
     # the patch's footprint: the face itself when it is well seen, else every labelled point (a thin
@@ -160,30 +159,34 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
     return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(inl), extent
 
 
-def _grow_face(seed: np.ndarray, every: np.ndarray, normals: np.ndarray, z: np.ndarray, c: np.ndarray,
-               tol_m: float, agreement_deg: float) -> np.ndarray:
-    """The real points of the face that `seed` (K, 3) lies on: every point within tol_m of the plane (z, c)
-    whose normal is within agreement_deg of it (either side: a thin blade may be seen from behind) and that
-    is linked to the seed by steps of a few point spacings. Labels carried from a twin cover the twin's
-    face; the real face may reach farther."""
+def _grow_face(face: np.ndarray, every: np.ndarray, normals: np.ndarray, z: np.ndarray, c: np.ndarray,
+               tol_m: float, agreement_deg: float, cap: int = 40000) -> np.ndarray | None:
+    """The real points of the face that `face` (K, 3, labelled points on the plane (z, c)) lies on: every
+    point within tol_m of the plane whose normal is within agreement_deg of it (either side: a thin blade
+    may be seen from behind) and that is linked to the labelled ones by steps of a few point spacings;
+    an even share of at most `cap` of them. None when the face grows by nothing. Labels carried from a
+    twin cover the twin's face; the real face may reach farther."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     on = (np.abs((every - c) @ z) < tol_m) & (np.abs(normals @ z) > np.cos(np.radians(agreement_deg)))
-    pts = np.concatenate([seed, every[on]])
-    if len(pts) > 400000 or len(seed) < 3:
-        return np.zeros((0, 3))
-    tree = cKDTree(pts)
-    spacing = float(np.median(tree.query(seed[: min(len(seed), 500)], k=2)[0][:, 1]))
+    if len(face) < 3 or not on.any():
+        return None
+    pool = np.unique(np.concatenate([face, every[on]]), axis=0)
+    if len(pool) <= len(np.unique(face, axis=0)):
+        return None
+    pool = pool[:: int(np.ceil(len(pool) / cap))]
+    is_face = np.isfinite(cKDTree(face).query(pool, distance_upper_bound=1e-9)[0])
+    tree = cKDTree(pool)
+    spacing = float(np.median(tree.query(pool[:: max(1, len(pool) // 500)], k=2)[0][:, 1]))
     radius = float(np.clip(3.0 * spacing, 0.002, 0.008))
     pairs = tree.query_pairs(radius, output_type="ndarray")
-    n = len(pts)
+    n = len(pool)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = connected_components(graph, directed=False)
-    linked = np.isin(label, np.unique(label[: len(seed)]))
-    linked[: len(seed)] = False
-    return pts[linked]
+    linked = np.isin(label, np.unique(label[is_face]))
+    return pool[linked]
 
 
 def _wide_part(u: np.ndarray, v: np.ndarray, fraction: float) -> np.ndarray:

@@ -45,6 +45,7 @@ class RegisterConfig(BaseModel):
     local_stiffness: float = Field(3e-4, ge=0.0)     # how strongly that refinement is held to the global similarity
     feature_view_prior: float = Field(0.15, ge=0.0)   # tie-break: weight for poses under which the sensor sees the feature
     sensor2cloud: Optional[tuple[tuple[float, ...], ...]] = None   # (4, 4) sensor pose; None = cloud in sensor frame
+    max_points: int = Field(120_000, ge=1000)        # a denser capture (full resolution) keeps every k-th point
     seed: int = 0
 
 
@@ -53,7 +54,7 @@ class Registration(Artifact):
     """What register found. transforms (each (4, 4)): twin2cloud (similarity: scale * rotation, translation),
     cloud2twin, feature_twin2cloud (the refined map used near the feature) and feature2cloud_prior (the
     twin's feature frame carried to the cloud, rigid). labelled_cloud: the real points kept after outlier
-    filtering, in the cloud's frame, normals toward the sensor, labels 1 = feature, 0 = other."""
+    filtering (of a capture of more than max_points, an even share of at most max_points), in the cloud's frame, normals toward the sensor, labels 1 = feature, 0 = other."""
 
     type_name: ClassVar[str] = "registration"
     transforms: dict[str, np.ndarray]
@@ -102,9 +103,13 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     sensor2cloud = np.eye(4) if cfg.sensor2cloud is None else np.asarray(cfg.sensor2cloud, np.float64)
     cloud2sensor = np.linalg.inv(sensor2cloud)
     pts = np.asarray(cloud.points, np.float64)
+    diag: list[dict[str, Any]] = []
+    if len(pts) > cfg.max_points:                # full resolution: an even share of the points is kept
+        step = int(np.ceil(len(pts) / cfg.max_points))
+        diag.append({"step": "thin_cloud", "points_in": int(len(pts)), "every": step})
+        pts = pts[::step]
     finite = check_cloud(pts, cfg.min_points, cfg.flat_tolerance_m)
     pts_s = pts[finite] @ cloud2sensor[:3, :3].T + cloud2sensor[:3, 3]
-    diag: list[dict[str, Any]] = []
     prepared = prepare_cloud(pts_s, cfg.voxel_size_m, cfg.min_points)
     diag.append({"step": "prepare_cloud", "points_in": int(len(pts)), "nonfinite": int((~finite).sum()),
                  "outliers_removed": prepared.n_outliers, "working_points": int(len(prepared.points))})

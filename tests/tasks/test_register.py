@@ -7,12 +7,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twinframe.core.errors import PipelineError
-from twinframe.tasks.shapes import catalog as shapes
 from twinframe.core.artifacts import ARTIFACT_TYPES, PointCloud
-from twinframe.tasks.simulate.capture import CaptureConfig, feature_samples, look_at_object2camera, simulate_capture, twin_feature_from_shape
+from twinframe.core.errors import PipelineError
 from twinframe.tasks.frame import FrameConfig, fit_frame
-from twinframe.tasks.register.stage import Registration, RegisterConfig, register
+from twinframe.tasks.register.stage import RegisterConfig, Registration, register
+from twinframe.tasks.shapes import catalog as shapes
+from twinframe.tasks.simulate.capture import (
+    CaptureConfig,
+    feature_samples,
+    look_at_object2camera,
+    simulate_capture,
+    twin_feature_from_shape,
+)
 
 CAPTURE = CaptureConfig(resolution_px=(480, 360))
 
@@ -178,3 +184,19 @@ def test_frames_carried_by_an_affine_map_keep_normals_normal():
     edge = carry_frame(M, F, "edge")                                  # an edge's z is a direction along the blade
     np.testing.assert_allclose(edge[:3, 2], A @ F[:3, 2] / np.linalg.norm(A @ F[:3, 2]), atol=1e-9)
     assert edge[:3, 0] @ (A @ F[:3, 0]) > 0.9 * np.linalg.norm(A @ F[:3, 0]) * 0.9
+
+
+def test_a_full_resolution_capture_is_thinned_to_an_even_share_with_the_same_frame(mug_case):
+    twin, cloud, o2c, reg = mug_case
+    rng = np.random.default_rng(5)
+    pts = np.asarray(cloud.points)
+    dense = np.concatenate([pts + rng.normal(0, 0.0005, pts.shape) for _ in range(4)])   # 4x the density
+    cfg = RegisterConfig(max_points=len(pts))
+    reg_dense = register(twin, PointCloud(dense), cfg)
+    assert reg_dense.diagnostics[0]["step"] == "thin_cloud" and reg_dense.diagnostics[0]["points_in"] == len(dense)
+    assert len(reg_dense.labelled_cloud.points) <= len(pts)
+    gt = o2c @ _scaled("mug", 1.15).features["opening"].feature2object
+    frame = fit_frame(reg_dense, "plane", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - gt[:3, 3]) < 0.004
+    assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 3.0
+    assert [d["step"] for d in reg.diagnostics][0] == "prepare_cloud"          # a normal capture is not thinned
