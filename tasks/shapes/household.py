@@ -52,7 +52,7 @@ def bowl(p: dict[str, float], parts: Parts) -> None:
         return fr + (R - fr) * np.sin(v), fh + (H - fh) * (1 - np.cos(v))
 
     def inner(v):
-        return fr - w + (R - fr) * np.sin(v), fh + (H - fh) * (1 - np.cos(v)) + w * np.sin(v)
+        return fr - w + (R - fr) * np.sin(v), fh + (H - fh) * (1 - np.cos(v))
     v_rim = float(np.arccos(1.0 - (H - rh - fh) / (H - fh)))
     top = fh - 0.0004                     # the wall stands on the foot; no faces coincide
     parts.add("bowl_foot", lathe([(0, 0), (fr - 0.001, 0), (fr, 0.001), (fr, top), (0, top)], 48))
