@@ -115,11 +115,15 @@ def main(argv: list[str] | None = None) -> int:
     s = summary(results)
     per_cat = {c: summary([r for r in results if r["category"] == c]) for c in sorted({r["category"] for r in results})}
     worst = min(per_cat, key=lambda c: per_cat[c]["success"]) if per_cat else "none"
-    print(f"\n{len(results)} runs in {sweep_s / 60:.1f} min on {args.workers} workers; goal: success >= 0.95 overall "
+    cf = confidence_floor(results)
+    print(f"\nconfidence floor: refused {cf['wrong_refused']:.2f} of {cf['n_wrong']} wrong frames, kept "
+          f"{cf['right_kept']:.2f} of {cf['n_right']} right ones")
+    print(f"{len(results)} runs in {sweep_s / 60:.1f} min on {args.workers} workers; goal: success >= 0.95 overall "
           f"and >= 0.90 in every category")
     print(f"RESULT real_objects success={s['success']:.4f} worst_category={worst} "
           f"position_median_m={s['pos_med']:.5f} angle_median_deg={s['ang_med']:.3f} "
-          f"seconds_median={s['sec_med']:.3f} cases={len(results)}")
+          f"seconds_median={s['sec_med']:.3f} cases={len(results)} wrong_refused={cf['wrong_refused']:.4f} "
+          f"right_kept={cf['right_kept']:.4f}")
     return 0
 
 
@@ -213,10 +217,23 @@ def run_case(job) -> dict:
         out["error"] = f"{result['error']['type']}: {result['error']['message']}"
     elif proc.returncode != 0:
         out["error"] = (proc.stderr.strip().splitlines() or [f"exit {proc.returncode}"])[-1]
+    refused = ((result.get("error") or {}).get("details") or {}).get("refused_frame")
+    if refused is not None:                   # a frame the confidence floor held back: was it right?
+        out["refused_confidence"] = refused.get("confidence")
+        out["refused_right"] = _judge(refused, entry, truths)[0]
     frame = result.get("frame")
     if frame is None:
         return out
     out["feature_type"], out["confidence"] = frame["feature_type"], frame.get("confidence")
+    right, out["pos"], out["ang"], out["tol"] = _judge(frame, entry, truths)
+    out["type_ok"] = frame["feature_type"] == entry["feature_type"]
+    out["ok"] = bool(right and proc.returncode == 0)
+    return out
+
+
+def _judge(frame: dict, entry: dict, truths) -> tuple[bool, float, float, float]:
+    """(right, position error m, z error deg, tolerance m) of a JSON frame against the nearest of the
+    annotated frame and its alt_frames."""
     origin, z = np.asarray(frame["origin"], float), np.asarray(frame["z_axis"], float)
     best = None
     for G, tol in truths:
@@ -226,11 +243,24 @@ def run_case(job) -> dict:
         score = max(pos / tol, ang / ANGLE_TOL_DEG)          # the nearest of the equally right frames
         if best is None or score < best[0]:
             best = (score, pos, ang, tol)
-    _, out["pos"], out["ang"], out["tol"] = best
-    out["type_ok"] = frame["feature_type"] == entry["feature_type"]
-    out["ok"] = bool(out["type_ok"] and out["pos"] <= out["tol"] and out["ang"] <= ANGLE_TOL_DEG
-                     and proc.returncode == 0)
-    return out
+    _, pos, ang, tol = best
+    right = frame["feature_type"] == entry["feature_type"] and pos <= tol and ang <= ANGLE_TOL_DEG
+    return bool(right), pos, ang, tol
+
+
+def confidence_floor(results: list[dict]) -> dict:
+    """How the frame stage's confidence floor sorted the frames it saw: the share of wrong frames it
+    refused and of right frames it kept (frames it returned, and frames it refused, judged alike)."""
+    right = [r["ok"] for r in results if r["feature_type"] is not None] + \
+        [r["refused_right"] for r in results if "refused_right" in r]
+    kept = [True] * sum(r["feature_type"] is not None for r in results) + \
+        [False] * sum("refused_right" in r for r in results)
+    pairs = list(zip(right, kept))
+    n_wrong = sum(not a for a, _ in pairs)
+    n_right = sum(a for a, _ in pairs)
+    return {"wrong_refused": sum((not a) and not k for a, k in pairs) / n_wrong if n_wrong else float("nan"),
+            "right_kept": sum(a and k for a, k in pairs) / n_right if n_right else float("nan"),
+            "n_wrong": n_wrong, "n_right": n_right}
 
 
 def summary(rs: list[dict]) -> dict:
