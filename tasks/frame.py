@@ -22,7 +22,8 @@ class FrameConfig(BaseModel):
     """Settings of the frame stage; distances in metres of the real cloud."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    min_confidence: float = Field(0.3, ge=0.0, le=1.0)    # a frame less sure than this is refused (tasks/frame_gate.py)
+    min_confidence: float = Field(0.4, ge=0.0, le=1.0)    # a frame less sure than this is refused (tasks/frame_gate.py;
+    # 0.4: on benchmarks/real_objects.py it kept 42 of 43 right frames and refused 5 of 13 wrong ones)
     plane_inlier_m: float = Field(0.002, gt=0.0)          # robust plane fit: residual scale floor
     normal_agreement_deg: float = Field(40.0, gt=0.0, le=90.0)  # labelled points facing farther from z are not the face
     max_refit_deg: float = Field(15.0, gt=0.0, le=90.0)   # a refit turning z farther from the prior is not trusted
