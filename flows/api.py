@@ -84,6 +84,8 @@ class RunResult:
             out["notes"] = list(self.run.notes)
         if self.error is not None:
             out["error"] = {"type": type(self.error).__name__, "message": str(self.error)}
+            if getattr(self.error, "details", None):            # a refusal says why as data, too
+                out["error"]["details"] = self.error.details
         return out
 
 
