@@ -9,7 +9,7 @@ from typing import Callable, Optional
 from pydantic import BaseModel
 
 from twinframe.core.errors import ConfigError, StoreError, TwinframeError
-from twinframe.flows.engine.runner import FlowDef, Run, StageReport
+from twinframe.flows.engine.runner import FlowDef, Run, StageReport, artifact_getter
 from twinframe.flows.engine.store import ArtifactStore
 from twinframe.flows.pipelines import config as config_mod
 from twinframe.flows.pipelines.catalog import FLOWS
@@ -126,7 +126,7 @@ def execute(loaded: Loaded, *, store: Optional[ArtifactStore] = None, from_stage
                 run.execute_stage(stage)
     except TwinframeError as e:
         error = e
-    summary = loaded.flow.summarize(loaded.cfg, _getter(run))
+    summary = loaded.flow.summarize(loaded.cfg, artifact_getter(run))
     run.record("failed" if error else "ok", str(error) if error else "", summary)
     return RunResult(run, summary, error, prefect_lost)
 
@@ -171,13 +171,3 @@ def _server_gone(run: Run, where: str, notice: Callable[[str], None]) -> bool:
     notice(note)
     return True
 
-
-def _getter(run: Run):
-    def get(name: str):
-        if name not in run.digests:
-            return None
-        try:
-            return run.get(name)
-        except TwinframeError:
-            return None
-    return get

@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import logging
-from typing import Any
 
-from twinframe.core.errors import TwinframeError
+from twinframe.flows.engine.runner import artifact_getter
 
 UI_URL = "http://127.0.0.1:8765"
 _MAX_TAG = 100
@@ -56,7 +55,7 @@ def publish_run(run) -> None:
     with _quiet():
         from prefect.artifacts import create_link_artifact, create_markdown_artifact
 
-        summary = run.flow.summarize(run.cfg, _getter(run))
+        summary = run.flow.summarize(run.cfg, artifact_getter(run))
         create_markdown_artifact(markdown=run_markdown(run, summary), description=f"twinframe run {run.run_id}")
         create_link_artifact(link=f"{UI_URL}/runs/{run.run_id}", link_text=f"report of run {run.run_id}",
                              description="the run's page (start `twinframe ui` to open it)")
@@ -80,16 +79,6 @@ def _result(row: dict) -> str:
         return f"{f['feature_type']} at [{', '.join(f'{v:+.3f}' for v in f['origin'])}]"
     return row.get("quadrant", "")
 
-
-def _getter(run):
-    def get(name: str) -> Any:
-        if name not in run.digests:
-            return None
-        try:
-            return run.get(name)
-        except TwinframeError:
-            return None
-    return get
 
 
 @contextlib.contextmanager

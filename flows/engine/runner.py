@@ -319,3 +319,16 @@ def _json_value(v):
 
 def format_exception(e: BaseException) -> str:
     return "".join(traceback.format_exception(e))
+
+
+def artifact_getter(run: "Run"):
+    """`get(name)` for a flow's summarize: the artifact the run holds under `name`, or None when it has none
+    or it cannot be read (a summary reports what is there, never fails for what is not)."""
+    def get(name: str):
+        if name not in run.digests:
+            return None
+        try:
+            return run.get(name)
+        except TwinframeError:
+            return None
+    return get

@@ -71,9 +71,9 @@ def _render(pts, labels, normals, F, axis_len, R, title) -> np.ndarray:
         radius = 1 if len(pts) > 20000 else 2
         rest = ~labels
         if rest.any():
-            _splat(img, px[rest], view[rest, 2], _GREY * shade[rest, None], radius)
+            splat(img, px[rest], view[rest, 2], _GREY * shade[rest, None], radius)
         if labels.any():                                              # feature points flat orange, over the rest
-            _splat(img, px[labels], view[labels, 2], np.tile(_FEATURE, (int(labels.sum()), 1)), radius)
+            splat(img, px[labels], view[labels, 2], np.tile(_FEATURE, (int(labels.sum()), 1)), radius)
     mk = marks[:, :2] * scale + PANEL_PX / 2
     o = tuple(int(round(v)) for v in mk[0])
     for k, rgb, name in sorted(_AXES, key=lambda a: -marks[1 + a[0], 2]):     # far axes first
@@ -87,7 +87,7 @@ def _render(pts, labels, normals, F, axis_len, R, title) -> np.ndarray:
     return img
 
 
-def _splat(img: np.ndarray, px: np.ndarray, depth: np.ndarray, colour: np.ndarray, radius: int) -> None:
+def splat(img: np.ndarray, px: np.ndarray, depth: np.ndarray, colour: np.ndarray, radius: int) -> None:
     """Draw points as small squares with a depth buffer (nearest wins)."""
     h, w = img.shape[:2]
     offsets = [(du, dv) for du in range(-radius, radius + 1) for dv in range(-radius, radius + 1)]

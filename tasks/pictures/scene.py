@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 
 from twinframe.core.artifacts import Picture
+from twinframe.tasks.pictures.frame import splat
 
 PANEL_PX = 560
 _PLANE = np.array([205, 205, 210], np.float64)
@@ -36,7 +37,7 @@ def isolation_picture(isolation, sensor2cloud=None) -> Picture:
         colour[labels == 0] = _PLANE
         for k in np.unique(labels[labels > 0]):
             colour[labels == k] = _CHOSEN if k == chosen else _PALETTE[(int(k) - 1) % len(_PALETTE)]
-        _splat(img, px, z, colour, 1 if len(pts) > 30000 else 2)
+        splat(img, px, z, colour, 1 if len(pts) > 30000 else 2)
         for c in summary.get("clusters", []):
             sel = labels == c["id"]
             if not sel.any():
@@ -63,18 +64,3 @@ def isolation_picture(isolation, sensor2cloud=None) -> Picture:
     return Picture(np.ascontiguousarray(np.concatenate([img, caption], axis=0)), "isolate")
 
 
-def _splat(img: np.ndarray, px: np.ndarray, depth: np.ndarray, colour: np.ndarray, radius: int) -> None:
-    """Points as small squares with a depth buffer (nearest wins)."""
-    h, w = img.shape[:2]
-    u0, v0 = np.rint(px[:, 0]).astype(np.int64), np.rint(px[:, 1]).astype(np.int64)
-    offsets = [(du, dv) for du in range(-radius, radius + 1) for dv in range(-radius, radius + 1)]
-    us = np.concatenate([u0 + du for du, _ in offsets])
-    vs = np.concatenate([v0 + dv for _, dv in offsets])
-    ds = np.tile(depth, len(offsets))
-    cs = np.tile(colour, (len(offsets), 1))
-    ok = (us >= 0) & (us < w) & (vs >= 0) & (vs < h)
-    flat, ds, cs = vs[ok] * w + us[ok], ds[ok], cs[ok]
-    zbuf = np.full(h * w, np.inf)
-    np.minimum.at(zbuf, flat, ds)
-    win = ds <= zbuf[flat]
-    img.reshape(-1, 3)[flat[win]] = np.clip(cs[win], 0, 255).astype(np.uint8)
