@@ -79,7 +79,16 @@ def show(store: ArtifactStore, digest: str) -> dict:
 
 def lineage(store: ArtifactStore, digest: str) -> list[dict]:
     """The chain of stages that made an artifact, back to the run's inputs."""
-    producer = _producers(store)
+    return lineage_from(producers(store.iter_runs()), digest)
+
+
+def lineage_in_run(rec: dict, digest: str) -> list[dict]:
+    """`lineage` within one run record (every stage lists its inputs' digests), without reading other runs."""
+    return lineage_from(producers([rec]), digest)
+
+
+def lineage_from(producer: dict[str, dict], digest: str) -> list[dict]:
+    """Walk back from `digest` through `producer` (digest -> the stage output that made it)."""
     chain, todo, seen = [], [digest], set()
     while todo:
         d = todo.pop()
@@ -175,12 +184,13 @@ def gc(store: ArtifactStore, dry_run: bool = False) -> dict:
             "kept_blobs": len(live), "dry_run": dry_run}
 
 
-def _producers(store: ArtifactStore) -> dict[str, dict]:
+def producers(records) -> dict[str, dict]:
+    """digest -> the stage output of these run records that made it (the first record to name it wins)."""
     out: dict[str, dict] = {}
-    for rec in store.iter_runs():
+    for rec in records:
         for s in rec.get("stages", []):
             inputs = (s.get("key_parts") or {}).get("inputs", {})
-            for name, d in s.get("outputs", {}).items():
+            for name, d in (s.get("outputs") or {}).items():
                 out.setdefault(d, {"digest": d, "stage": s["name"], "output": name, "run_id": rec["run_id"],
                                    "inputs": inputs})
     return out

@@ -8,25 +8,6 @@ from twinframe.flows.report.html import page, render
 _W, _H, _GX, _GY = 210, 46, 70, 22
 
 
-def lineage_in_run(rec: dict, digest: str) -> list[dict]:
-    """`inspect.lineage` within one run record (every stage lists its inputs' digests), without reading other runs."""
-    producer = {}
-    for s in rec.get("stages", []):
-        inputs = (s.get("key_parts") or {}).get("inputs", {})
-        for name, d in (s.get("outputs") or {}).items():
-            producer.setdefault(d, {"digest": d, "stage": s["name"], "output": name, "run_id": rec["run_id"],
-                                    "inputs": inputs})
-    chain, todo, seen = [], [digest], set()
-    while todo:
-        d = todo.pop()
-        if d in seen or d not in producer:
-            continue
-        seen.add(d)
-        chain.append(producer[d])
-        todo += list(producer[d]["inputs"].values())
-    return chain
-
-
 def lineage_svg(chain: list[dict], target: str) -> str:
     """Nodes (one per artifact; sources are the inputs with no producer) in columns by depth, arrows to consumers."""
     nodes: dict[str, dict] = {e["digest"]: {"label": f"{e['stage']}.{e['output']}", "run": e["run_id"]} for e in chain}

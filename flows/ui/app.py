@@ -20,11 +20,12 @@ from starlette.routing import Route
 from twinframe.core.errors import ConfigError, TwinframeError
 from twinframe.flows import inspect
 from twinframe.flows.engine.store import ArtifactStore
+from twinframe.flows.inspect import lineage_in_run
 from twinframe.flows.report import records
 from twinframe.flows.report.batch_page import batch_report
 from twinframe.flows.report.diff import diff_page
 from twinframe.flows.report.html import page, render
-from twinframe.flows.report.lineage_page import lineage_in_run, lineage_page
+from twinframe.flows.report.lineage_page import lineage_page
 from twinframe.flows.report.run_page import Links, run_report
 
 PAGE_SIZE = 50

@@ -156,17 +156,24 @@ def feature_samples(feature2object: np.ndarray, extent_m: float, feature_type: s
     return local @ T[:3, :3].T + T[:3, 3]
 
 
-def make_demo_capture(category: str, feature_key: str, seed: int, cfg: CaptureConfig) -> tuple[PointCloud, FeatureFrame]:
-    """A sample capture of a random variant of `category` (not its canonical twin) seen from a viewpoint
-    that shows `feature_key`, and the feature's ground-truth frame in the capture's coordinates."""
+def random_variant(category: str, feature_key: str, rng: np.random.Generator):
+    """A random variant of `category` (proportions and scale drawn from `rng`, never the canonical twin) that
+    has `feature_key`; an unknown category or feature is a ConfigError naming the choices."""
     from twinframe.tasks.shapes import catalog as shapes
 
     if category not in shapes.TOOL_CATEGORIES:
         raise ConfigError(f"capture: unknown category {category!r}; expected one of {', '.join(shapes.TOOL_CATEGORIES)}")
-    rng = np.random.default_rng(seed)
     obj = shapes.make_object(category, shapes.sample_params(category, rng, scale_range=(0.85, 1.2), variation=0.2))
     if feature_key not in obj.features:
         raise ConfigError(f"capture: {category} has no feature {feature_key!r}; expected one of {', '.join(obj.features)}")
+    return obj
+
+
+def make_demo_capture(category: str, feature_key: str, seed: int, cfg: CaptureConfig) -> tuple[PointCloud, FeatureFrame]:
+    """A sample capture of a random variant of `category` (not its canonical twin) seen from a viewpoint
+    that shows `feature_key`, and the feature's ground-truth frame in the capture's coordinates."""
+    rng = np.random.default_rng(seed)
+    obj = random_variant(category, feature_key, rng)
     gt = obj.features[feature_key]
     object2camera = look_at_object2camera(obj, gt.feature2object, rng, cfg,
                                           feature_points=feature_samples(gt.feature2object, gt.extent_m, gt.feature_type))

@@ -256,16 +256,11 @@ DISTRACTOR_KINDS = ("hammer", "mug", "screwdriver", "knife", "spatula", "salt_sh
 def make_demo_scene(category: str, feature_key: str, seed: int, cfg: SceneConfig, n_distractors: int = 2):
     """(SceneCapture, ground-truth FeatureFrame in the camera frame): a random variant of `category` (not its
     canonical twin) on a table, with `n_distractors` variants of other kinds beside it."""
-    from twinframe.core.errors import ConfigError
     from twinframe.tasks.shapes import catalog as shapes
-    from twinframe.tasks.simulate.capture import feature_samples, frame_from_matrix
+    from twinframe.tasks.simulate.capture import feature_samples, frame_from_matrix, random_variant
 
-    if category not in shapes.TOOL_CATEGORIES:
-        raise ConfigError(f"capture: unknown category {category!r}; expected one of {', '.join(shapes.TOOL_CATEGORIES)}")
     rng = np.random.default_rng(seed)
-    obj = shapes.make_object(category, shapes.sample_params(category, rng, scale_range=(0.85, 1.2), variation=0.2))
-    if feature_key not in obj.features:
-        raise ConfigError(f"capture: {category} has no feature {feature_key!r}; expected one of {', '.join(obj.features)}")
+    obj = random_variant(category, feature_key, rng)
     kinds = [k for k in DISTRACTOR_KINDS if k != category]
     names = [str(k) for k in rng.choice(kinds, size=n_distractors, replace=False)]
     others = [(k, shapes.make_object(k, shapes.sample_params(k, rng, scale_range=(0.85, 1.2), variation=0.2)))

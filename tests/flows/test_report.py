@@ -13,10 +13,11 @@ from twinframe.core.errors import ConfigError
 from twinframe.flows import api, inspect
 from twinframe.flows.cli.main import main
 from twinframe.flows.engine.store import ArtifactStore
+from twinframe.flows.inspect import lineage_in_run
 from twinframe.flows.report import records, scene3d
 from twinframe.flows.report.batch_page import batch_report
 from twinframe.flows.report.diff import diff_runs
-from twinframe.flows.report.lineage_page import lineage_in_run, lineage_svg
+from twinframe.flows.report.lineage_page import lineage_svg
 from twinframe.flows.report.run_page import run_report
 
 REPO = Path(__file__).resolve().parents[2]
