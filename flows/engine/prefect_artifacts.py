@@ -1,8 +1,8 @@
 """What a Prefect user sees of a twinframe run where they already look: tags, and the result as artifacts.
 
 A run's flow run gets the tags `twinframe`, `flow:<flow>` and `task:<request>`, a markdown artifact
-(task, feature, frame, confidence, each stage's status and time) and a link to its page in
-`twinframe ui`; a batch's flow run gets its summary table. Publishing never fails a run: a Prefect
+(task, feature, frame, confidence, each stage's status and time, and a link to its page in
+`twinframe ui`); a batch's flow run gets its summary table. Publishing never fails a run: a Prefect
 API that refuses an artifact leaves the run and the store as they are.
 """
 from __future__ import annotations
@@ -51,14 +51,15 @@ def run_markdown(run, summary: dict) -> str:
 
 
 def publish_run(run) -> None:
-    """Attach the run's markdown summary and report link to the current Prefect flow run."""
+    """Attach the run's markdown summary (which links its report page) to the current Prefect flow run.
+
+    One artifact, one API call: a batch pays for it once per item.
+    """
     with _quiet():
-        from prefect.artifacts import create_link_artifact, create_markdown_artifact
+        from prefect.artifacts import create_markdown_artifact
 
         summary = run.flow.summarize(run.cfg, artifact_getter(run))
         create_markdown_artifact(markdown=run_markdown(run, summary), description=f"twinframe run {run.run_id}")
-        create_link_artifact(link=f"{UI_URL}/runs/{run.run_id}", link_text=f"report of run {run.run_id}",
-                             description="the run's page (start `twinframe ui` to open it)")
 
 
 def publish_batch(rows: list[dict]) -> None:

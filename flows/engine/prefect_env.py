@@ -33,6 +33,16 @@ _QUIET = {
     "PREFECT_CLIENT_MAX_RETRIES": "2",
 }
 
+# Settings of the local server twinframe starts (a user's own server keeps its own). Its SQLite database
+# takes one writer at a time, and an API call whose transaction meets a write committed meanwhile is
+# answered 503 and retried by the client 2-4 s later. With its default of one event per transaction the
+# task-run recorder commits every few milliseconds during a run, so most runs of a batch lost 2 s there;
+# recording task runs in batches (at most 5 s late in the UI) leaves few commits to collide with.
+_SERVER = {
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "500",
+    "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "5",
+}
+
 
 def prefect_home() -> Path:
     return Path(os.environ.get("TWINFRAME_PREFECT_HOME", Path.home() / ".twinframe" / "prefect"))
@@ -116,8 +126,7 @@ def ensure_server(port: int, progress=lambda msg: None, wait_s: float = 90.0) ->
     home = prefect_home()
     home.mkdir(parents=True, exist_ok=True)
     log = open(home / "server.log", "ab")
-    env = dict(os.environ, PREFECT_HOME=str(home), **_QUIET)
-    env.pop("PREFECT_API_URL", None)
+    env = server_env(home)
     progress(f"starting the local Prefect server on 127.0.0.1:{port} (once; later runs reuse it)")
     proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
                              "--port", str(port)], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
@@ -133,6 +142,14 @@ def ensure_server(port: int, progress=lambda msg: None, wait_s: float = 90.0) ->
     raise PipelineError(f"the local Prefect server did not come up on 127.0.0.1:{port} "
                         f"(see {home / 'server.log'}); free the port or set prefect.port, or run "
                         "against your own server with PREFECT_API_URL")
+
+
+def server_env(home: Path) -> dict[str, str]:
+    """The environment of the local server: this one's, with its quiet settings and (unless set) _SERVER's."""
+    env = dict(_SERVER, **os.environ)
+    env.update(PREFECT_HOME=str(home), **_QUIET)
+    env.pop("PREFECT_API_URL", None)           # the server is the API; it must not call one
+    return env
 
 
 def _free_port_near(port: int) -> int:

@@ -9,6 +9,7 @@ from typing import Any, Callable, Optional
 
 from prefect import flow, tags, task
 from prefect.cache_policies import NO_CACHE
+from prefect.context import TagsContext
 from prefect.futures import as_completed
 
 from twinframe.flows.engine import prefect_artifacts
@@ -25,8 +26,12 @@ def run_flow(run: Run, name: str) -> None:
           validate_parameters=False, log_prints=False)
     def feature_flow(config: str, overrides: list[str]) -> None:
         try:
-            for stage in run.selected():
-                stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
+            # Tags name the flow run, not its task runs: a tagged task run takes a tag concurrency slot, one
+            # database write per task, which on the local SQLite server collides with the task-run recorder
+            # and comes back as "database is locked" (HTTP 503, retried after 2-4 s).
+            with TagsContext(current_tags=set()):
+                for stage in run.selected():
+                    stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
         finally:
             prefect_artifacts.publish_run(run)
 

@@ -90,9 +90,11 @@ class ArtifactStore:
         return self._index
 
     def _open_index(self) -> None:
-        # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad.
+        # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad. Rollback
+        # journal, not diskcache's default WAL: WAL needs memory shared by every process that opens the
+        # database, which processes on different machines of a network filesystem do not share.
         self._index = diskcache.Cache(str(self.root / "index"), eviction_policy="none",
-                                      size_limit=2**62, cull_limit=0)
+                                      size_limit=2**62, cull_limit=0, sqlite_journal_mode="delete")
 
     # ------------------------------------------------------------------ blobs
     def blob_path(self, digest: str) -> Path:

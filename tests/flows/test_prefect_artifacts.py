@@ -1,4 +1,4 @@
-"""What a Prefect user finds: the run's parameters and tags, its markdown summary and report link, a batch's table."""
+"""What a Prefect user finds: the run's parameters and tags, its markdown summary with the report link, a batch's table."""
 from __future__ import annotations
 
 import json
@@ -36,14 +36,30 @@ def test_a_run_shows_its_config_sets_tags_summary_and_report_link(cli, tmp_path,
     fr = _flow_run(prefect_api, out["run_id"])
     assert fr["parameters"] == {"config": str(cfg.resolve()), "overrides": ["stages.twin.seed=2"]}
     assert {"twinframe", "flow:feature", "task:please put a nail in the wall"} <= set(fr["tags"])
-    arts = _artifacts(prefect_api, fr["id"])          # Prefect 3 keeps a link artifact as markdown too
-    assert [a["type"] for a in arts] == ["markdown", "markdown"]
-    link = next(a["data"] for a in arts if a["data"].startswith("[report of run"))
-    md = next(a["data"] for a in arts if a["data"].startswith("# twinframe"))
+    arts = _artifacts(prefect_api, fr["id"])
+    assert [a["type"] for a in arts] == ["markdown"]
+    md = arts[0]["data"]
+    assert md.startswith("# twinframe")
     assert "**task**: please put a nail in the wall -> hammer on nail (hammering)" in md
     assert "**feature**: striking face (plane)" in md
     assert "| interpret | ran |" in md and "| twin | ran |" in md and "`stages.twin.seed=2`" in md
-    assert link == f"[report of run {out['run_id']}](http://127.0.0.1:8765/runs/{out['run_id']})"
+    assert f"[its page in twinframe ui](http://127.0.0.1:8765/runs/{out['run_id']})" in md
+    # Each stage is a task run of the flow run, untagged: a tagged task run takes a tag concurrency slot,
+    # a database write per task that collides with the local server's task-run recorder.
+    tasks = _task_runs(prefect_api, fr["id"], {"interpret", "twin"})
+    assert {t["name"] for t in tasks} == {"interpret", "twin"}
+    assert all(t["tags"] == [] for t in tasks)
+
+
+def _task_runs(api_url: str, flow_run_id: str, names: set[str]) -> list[dict]:
+    deadline = time.monotonic() + 30                 # the local server records task runs in batches
+    while time.monotonic() < deadline:
+        runs = httpx.post(f"{api_url}/task_runs/filter",
+                          json={"task_runs": {"flow_run_id": {"any_": [flow_run_id]}}}).json()
+        if names <= {t["name"] for t in runs}:
+            return runs
+        time.sleep(0.5)
+    pytest.fail(f"the flow run's task runs {sorted(names)} were not recorded")
 
 
 @pytest.mark.slow

@@ -97,3 +97,26 @@ def test_answers_come_from_the_database_not_from_reading_the_records_again(tmp_p
     for path in store.runs.glob("*.json"):            # same number of records, none of them readable now
         path.write_text("{not json")
     assert RunIndex(store.root).latest_key_parts("/c/a.yaml") == want
+
+
+def test_the_stores_sqlite_files_keep_no_wal_a_network_filesystem_could_not_share(tmp_path):
+    """WAL needs shared memory across every process that opens a database; on a store shared by the
+    machines of a Dask cluster those processes are on different hosts, so both databases use a rollback
+    journal, and a store made with WAL by an older version is switched when it is opened."""
+    import sqlite3
+
+    import diskcache
+
+    old = diskcache.Cache(str(tmp_path / "index"))                # diskcache's default: WAL
+    old.set("k", {"outputs": {}})
+    old.close()
+    store = ArtifactStore(tmp_path)
+    store.commit("k2", {"outputs": {}})
+    store.save_run({"run_id": "20260101-000000-abcdef", "flow": "feature", "config": "/c.yaml", "started": 1.0,
+                    "finished": 2.0, "status": "ok", "stages": []})
+    assert store.lookup("k") == {"outputs": {}}
+    store.close()
+    for db in (tmp_path / "index" / "cache.db", *tmp_path.glob("*.sqlite")):
+        with sqlite3.connect(db) as conn:
+            assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "delete", db
+    assert not list(tmp_path.rglob("*-wal")) and not list(tmp_path.rglob("*-shm"))

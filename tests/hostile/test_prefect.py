@@ -167,3 +167,14 @@ def test_the_prefect_server_killed_mid_run(tmp_path):
     assert summary["frame"]["units"] == "m"
     record = json.loads((tmp_path / "store" / "runs" / f"{summary['run_id']}.json").read_text())
     assert record["status"] == "ok" and "stopped answering" in record["notes"][0]
+
+
+def test_the_local_server_records_task_runs_in_batches_unless_told_otherwise(monkeypatch, tmp_path):
+    monkeypatch.setenv("PREFECT_API_URL", "http://example.invalid/api")
+    monkeypatch.delenv("PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE", raising=False)
+    monkeypatch.setenv("PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL", "1")
+    env = prefect_env.server_env(tmp_path)
+    assert env["PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE"] == "500"
+    assert env["PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL"] == "1"    # the user's value wins
+    assert env["PREFECT_HOME"] == str(tmp_path) and "PREFECT_API_URL" not in env
+    assert env["PREFECT_SERVER_ANALYTICS_ENABLED"] == "false"
