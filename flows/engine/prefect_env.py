@@ -36,11 +36,14 @@ _QUIET = {
 # Settings of the local server twinframe starts (a user's own server keeps its own). Its SQLite database
 # takes one writer at a time, and an API call whose transaction meets a write committed meanwhile is
 # answered 503 and retried by the client 2-4 s later. With its default of one event per transaction the
-# task-run recorder commits every few milliseconds during a run, so most runs of a batch lost 2 s there;
-# recording task runs in batches (at most 5 s late in the UI) leaves few commits to collide with.
+# task-run recorder commits every few milliseconds during a run (and the event persister every 20
+# events), so most runs of a batch lost 2 s there; writing both in batches (task runs and events at most
+# 5 s late in the UI) leaves few commits to collide with.
 _SERVER = {
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "500",
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "5",
+    "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_BATCH_SIZE": "500",
+    "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_FLUSH_INTERVAL": "5",
 }
 
 
@@ -161,17 +164,45 @@ def _free_port_near(port: int) -> int:
 
 
 def stop_server() -> bool:
+    """Stop the server this machine's twinframe started; True when one was running and is told to stop.
+
+    The pid file can outlive its server, and the OS reuses pids: a pid whose process is not a Prefect
+    server (or is gone) only removes the stale file, and nothing else is ever signalled.
+    """
     pid_file = prefect_home() / "server.pid"
     if not pid_file.exists():
         return False
     try:
         pid = int(pid_file.read_text())
-        os.killpg(pid, 15)
-    except (ValueError, ProcessLookupError, PermissionError):
-        pid_file.unlink(missing_ok=True)
-        return False
+    except (ValueError, OSError):
+        pid = 0
     pid_file.unlink(missing_ok=True)
+    if pid <= 0 or not _is_prefect_server(pid):
+        return False
+    try:
+        os.killpg(pid, 15)          # the server and the workers it spawned: it was started in its own session
+    except (ProcessLookupError, PermissionError):
+        return False
     return True
+
+
+def _is_prefect_server(pid: int) -> bool:
+    """True when process `pid` is running `prefect server start` (read from /proc; elsewhere, from `ps`)."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        words = [a.decode(errors="replace") for a in argv]
+    except FileNotFoundError:
+        if Path("/proc/self").exists():
+            return False                                    # Linux, and the process is gone
+        try:                                                # macOS and the BSDs have no /proc
+            out = subprocess.run(["ps", "-o", "command=", "-p", str(pid)], capture_output=True, text=True,
+                                 timeout=5).stdout
+        except (OSError, subprocess.SubprocessError):
+            return False
+        words = out.split()
+    except OSError:
+        return False
+    return "prefect" in words and "server" in words and "start" in words
 
 
 def _silence_console(log_dir: Path | None) -> None:

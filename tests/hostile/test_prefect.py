@@ -178,3 +178,18 @@ def test_the_local_server_records_task_runs_in_batches_unless_told_otherwise(mon
     assert env["PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL"] == "1"    # the user's value wins
     assert env["PREFECT_HOME"] == str(tmp_path) and "PREFECT_API_URL" not in env
     assert env["PREFECT_SERVER_ANALYTICS_ENABLED"] == "false"
+
+
+def test_a_stale_pid_file_naming_another_process_stops_nothing(monkeypatch, tmp_path):
+    monkeypatch.setenv("TWINFRAME_PREFECT_HOME", str(tmp_path))
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"], start_new_session=True)
+    try:
+        (tmp_path / "server.pid").write_text(str(other.pid))      # the server died and the pid was reused
+        assert prefect_env.stop_server() is False
+        assert other.poll() is None                                # never signalled
+        assert not (tmp_path / "server.pid").exists()              # the stale file is gone
+        (tmp_path / "server.pid").write_text("not a pid")
+        assert prefect_env.stop_server() is False and not (tmp_path / "server.pid").exists()
+    finally:
+        other.kill()
+        other.wait()
