@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import os
 import re
+import threading
+import time
 from dataclasses import dataclass
 from typing import Optional
 
@@ -41,7 +43,8 @@ class Plan:
         """A fresh Prefect task runner for this plan (use it as a context manager)."""
         if self.kind == "processes":
             from prefect.task_runners import ProcessPoolTaskRunner
-            return ProcessPoolTaskRunner(max_workers=self.workers)
+            return ProcessPoolTaskRunner(max_workers=self.workers, initializer=exit_with_parent,
+                                         initargs=(os.getpid(),))
         if self.kind == "dask":
             dask_task_runner = _dask_task_runner_class()
             import dask
@@ -58,6 +61,20 @@ class Plan:
                                     cluster_kwargs={"n_workers": self.workers, "threads_per_worker": 1,
                                                     "processes": True, "dashboard_address": None})
         raise ValueError(f"a {self.kind} plan has no task runner")
+
+
+def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
+    """Worker-process initializer: end this worker soon after the batch process that started it is gone.
+
+    A pool worker waits for its next item forever; when the batch is killed (SIGKILL, an OOM kill, a
+    closed terminal) nobody would tell it to stop, and idle workers would pile up over the days.
+    """
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="twinframe-exit-with-parent", daemon=True).start()
 
 
 def cores() -> int:

@@ -153,6 +153,42 @@ def test_worker_processes_lose_only_what_a_killed_worker_held_and_a_rerun_resume
     assert len(computations(toy.log)) == before
 
 
+@pytest.mark.slow
+def test_worker_processes_end_when_the_batch_process_is_killed(toy):
+    toy.hold.touch()
+    path = toy.batch("orphans.yaml", held=1, ns=(1, 2))
+    (toy.root / "toy.yaml").write_text("flow: toybatch\ntask: count\nstages: {work: {hold: true}}\n")
+    parent = subprocess.Popen([sys.executable, "-m", "twinframe.flows.cli.main", "batch", str(path), "--workers", "2",
+                               "--store", str(toy.store), "--quiet"], cwd=REPO, start_new_session=True,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while len(computations(toy.log)) < 2 and time.monotonic() < deadline:    # both workers hold an item
+            time.sleep(0.1)
+        workers = [pid for _, pid in computations(toy.log)]
+        assert len(workers) == 2, "the batch's workers did not start"
+        parent.kill()                                                # no shutdown, no atexit: the OOM killer's way
+        parent.wait()
+        deadline = time.monotonic() + 15
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_alive(pid) for pid in workers), "worker processes outlived the batch"
+    finally:
+        toy.hold.unlink(missing_ok=True)
+        parent.kill()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:                                      # a zombie has ended; only its parent has not collected it
+        return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"
+    except OSError:
+        return True
+
+
 # ---------------------------------------------------------------------- a Dask cluster on loopback
 
 def _free_port() -> int:
