@@ -108,8 +108,7 @@ def run_item(item: Item, store_root: Optional[str] = None, prefect_api: Optional
     row = {"label": item.label, "config": str(item.config), "set": item.overrides}
     try:
         loaded = api.load(item.config, item.overrides)
-        root = store_root or (None if loaded.cfg.store.root else default_store)
-        res = api.execute(loaded, store=api.open_store(loaded.cfg, Path(root) if root else None), to_stage=item.to)
+        res = api.execute(loaded, store=_item_store(loaded, store_root, default_store), to_stage=item.to)
         row |= {"status": "failed" if res.error else "ok", "run_id": res.run.run_id,
                 "ran": sum(r.status == "ran" for r in res.run.reports),
                 "cached": sum(r.status == "cached" for r in res.run.reports),
@@ -121,6 +120,35 @@ def run_item(item: Item, store_root: Optional[str] = None, prefect_api: Optional
     row["seconds"] = round(time.perf_counter() - t0, 3)
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
+
+
+def _item_store(loaded, store_root: Optional[str], default_store: Optional[str]):
+    from twinframe.flows import api
+    root = store_root or (None if loaded.cfg.store.root else default_store)
+    return api.open_store(loaded.cfg, Path(root) if root else None)
+
+
+def nothing_to_compute(items: list[Item], store_root: Optional[str], default_store: Optional[str]) -> frozenset[int]:
+    """The items whose every stage is already stored, or whose config does not load (they fail at once):
+    running them takes milliseconds in this process, and a worker would only add its start-up."""
+    from twinframe.flows import api
+
+    stores: dict = {}
+    here = set()
+    try:
+        for i, item in enumerate(items):
+            try:
+                loaded = api.load(item.config, item.overrides)
+                store = _item_store(loaded, store_root, default_store)
+                store = stores.setdefault(store.root, store)
+                if all(r.status == "cached" for r in api.status(loaded, store=store, to_stage=item.to)):
+                    here.add(i)
+            except TwinframeError:
+                here.add(i)
+    finally:
+        for store in stores.values():
+            store.close()
+    return frozenset(here)
 
 
 def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path] = None, quiet: bool = False,
@@ -149,9 +177,13 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
 
     from twinframe.flows.engine.prefect_flows import batch_flow
     t0, batch_started = time.perf_counter(), time.time()
+    here = frozenset() if plan.kind == "serial" else nothing_to_compute(items, store_root, default_store)
+    if here and not quiet:
+        print(f"{len(here)} of {len(items)} runs have every stage stored; they run in this process", file=out,
+              flush=True)
     results = batch_flow(items, run_item, name=path.stem, plan=plan, progress=progress, failed=_failed_row,
                          kwargs={"store_root": store_root, "default_store": default_store,
-                                 "prefect_api": os.environ.get("PREFECT_API_URL")})
+                                 "prefect_api": os.environ.get("PREFECT_API_URL")}, here=here)
     wall = time.perf_counter() - t0
     from twinframe.flows import api
     from twinframe.flows.report.records import save_batch

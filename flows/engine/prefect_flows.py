@@ -5,6 +5,8 @@ only after `twinframe.flows.engine.prefect_env.configure`, which chooses the API
 """
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 from typing import Any, Callable, Optional
 
 from prefect import flow, tags, task
@@ -41,7 +43,7 @@ def run_flow(run: Run, name: str) -> None:
 
 def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Optional[Plan] = None,
                kwargs: Optional[dict] = None, progress: Callable[[dict], None] = lambda row: None,
-               failed: Optional[Callable[[Any, str], dict]] = None) -> list[dict]:
+               failed: Optional[Callable[[Any, str], dict]] = None, here: frozenset[int] = frozenset()) -> list[dict]:
     """Run each item (`run_one(item, **kwargs) -> row`) under one Prefect flow; rows come back in item order.
 
     Serially, an item's run is a subflow of the batch flow. In parallel, each item is a task of the
@@ -49,6 +51,10 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
     run inside that task. One failure does not stop the others. An item whose worker process died
     is run again, at most `plan.retries` times: Dask re-runs it on another worker itself; a process
     pool breaks as a whole, so the items it lost go to a fresh pool. Then it is reported failed.
+
+    The items numbered in `here` (those with nothing to compute) run in this process, as subflows,
+    while the workers start and take the others: shipping a run that only reads the store to another
+    process costs more than the run. No worker is started when every item is `here`.
     """
     plan = plan or Plan("serial")
     kwargs = kwargs or {}
@@ -71,12 +77,18 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
         item_task = task(run_one, name="batch-item", cache_policy=NO_CACHE, persist_result=False, retries=0)
         rows: list[Optional[dict]] = [None] * len(items)
         lost = [0] * len(items)
-        todo = list(range(len(items)))
-        while todo:
+        todo = [i for i in range(len(items)) if i not in here]
+        local = [i for i in range(len(items)) if i in here]
+        while todo or local:
             again = []
-            with plan.task_runner() as runner:
+            pool = dataclasses.replace(plan, workers=min(plan.workers, len(todo))) if todo else None
+            with pool.task_runner() if pool else contextlib.nullcontext() as runner:
                 futures = {runner.submit(item_task.with_options(task_run_name=_run_name(items[i], i)),
-                                         parameters={"item": items[i], **kwargs}): i for i in todo}
+                                         parameters={"item": items[i], **kwargs}): i for i in todo} if todo else {}
+                for i in local:
+                    rows[i] = run_one(items[i], **kwargs)
+                    progress(rows[i])
+                local = []
                 for future in as_completed(list(futures)):
                     i = futures[future]
                     try:

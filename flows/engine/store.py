@@ -26,6 +26,7 @@ import diskcache
 from twinframe.core import codec
 from twinframe.core.artifacts import ARTIFACT_TYPES, Artifact
 from twinframe.core.errors import StoreError
+from twinframe.flows.engine.filesystems import is_network_filesystem
 from twinframe.flows.engine.records import RunIndex
 
 TREE_KIND = "twinframe.tree/1"
@@ -90,11 +91,11 @@ class ArtifactStore:
         return self._index
 
     def _open_index(self) -> None:
-        # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad. Rollback
-        # journal, not diskcache's default WAL: WAL needs memory shared by every process that opens the
-        # database, which processes on different machines of a network filesystem do not share.
+        # No eviction: an index entry is only dropped by `gc` or when its blobs are found bad. WAL on a
+        # local disk; a rollback journal on a filesystem that machines share (see filesystems.py).
+        journal = "delete" if is_network_filesystem(self.root) else "wal"
         self._index = diskcache.Cache(str(self.root / "index"), eviction_policy="none",
-                                      size_limit=2**62, cull_limit=0, sqlite_journal_mode="delete")
+                                      size_limit=2**62, cull_limit=0, sqlite_journal_mode=journal)
 
     # ------------------------------------------------------------------ blobs
     def blob_path(self, digest: str) -> Path:
@@ -298,15 +299,20 @@ def _checked_tree(digest: str, tree: dict) -> tuple[str, dict[str, str], dict]:
     return type_name, parts, meta
 
 
-def _unwritable(root: Path, e: OSError, n_bytes: int | None = None) -> StoreError:
+def _unwritable(root: Path, e: OSError | sqlite3.Error, n_bytes: int | None = None) -> StoreError:
     what = f"writing {n_bytes} bytes to the store" if n_bytes is not None else "opening the store"
-    if e.errno == errno.ENOSPC or e.errno == errno.EDQUOT:
+    code = getattr(e, "errno", None)              # sqlite3 errors carry none
+    if code == errno.ENOSPC or code == errno.EDQUOT:
         return StoreError(f"{what} at {root} failed: the disk is full (no space left on device); nothing was "
                           "half-written and the index is unchanged; free some space (`twinframe artifacts gc` "
                           "removes unused blobs) or point --store at another disk, then run again")
-    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+    if code in (errno.EACCES, errno.EPERM, errno.EROFS):
         return StoreError(f"{what} at {root} failed: the store is not writable ({e.strerror}: "
                           f"{e.filename or root}); runs need a writable store, so fix its permissions or give "
                           "another folder with --store or TWINFRAME_STORE")
+    if isinstance(e, sqlite3.Error):
+        return StoreError(f"{what} at {root} failed: its index database answered {e!s:.200}; if another "
+                          "twinframe process is using the store, let it finish and run again; otherwise check the "
+                          "disk, or give another folder with --store")
     return StoreError(f"{what} at {root} failed: {e.strerror or e}; check the folder and the disk, "
                       "or give another folder with --store")

@@ -154,6 +154,22 @@ def test_worker_processes_lose_only_what_a_killed_worker_held_and_a_rerun_resume
 
 
 @pytest.mark.slow
+def test_runs_with_every_stage_stored_run_here_and_only_the_rest_go_to_workers(toy, capsys):
+    done = toy.batch("some.yaml", ns=(1, 2))
+    assert batch.run_batch(done, json_out=True, store_override=toy.store, quiet=True, workers=1) == 0
+    capsys.readouterr()
+    path = toy.batch("all.yaml", ns=(1, 2, 3))
+    assert batch.run_batch(path, json_out=True, store_override=toy.store, quiet=True, workers=2) == 0
+    rows = _rows(capsys)
+    here = f":{os.getpid()}"
+    assert [r["worker"].endswith(here) for r in rows] == [True, True, False]     # item 3 computed in a worker
+    assert [(r["ran"], r["cached"]) for r in rows] == [(0, 1), (0, 1), (1, 0)]
+    assert batch.run_batch(path, json_out=True, store_override=toy.store, quiet=True, workers=2) == 0
+    assert all(r["worker"].endswith(here) for r in _rows(capsys))                 # nothing to compute: no pool
+    assert batch.nothing_to_compute(batch.read_batch(path)[0], str(toy.store), None) == {0, 1, 2}
+
+
+@pytest.mark.slow
 def test_worker_processes_end_when_the_batch_process_is_killed(toy):
     toy.hold.touch()
     path = toy.batch("orphans.yaml", held=1, ns=(1, 2))

@@ -99,24 +99,61 @@ def test_answers_come_from_the_database_not_from_reading_the_records_again(tmp_p
     assert RunIndex(store.root).latest_key_parts("/c/a.yaml") == want
 
 
-def test_the_stores_sqlite_files_keep_no_wal_a_network_filesystem_could_not_share(tmp_path):
+def test_a_store_on_a_network_filesystem_keeps_no_wal_its_machines_could_not_share(tmp_path, monkeypatch):
     """WAL needs shared memory across every process that opens a database; on a store shared by the
-    machines of a Dask cluster those processes are on different hosts, so both databases use a rollback
-    journal, and a store made with WAL by an older version is switched when it is opened."""
+    machines of a Dask cluster those processes are on different hosts, so there the stage index uses a
+    rollback journal (as the run index always does), and a WAL index made on a local disk is switched."""
+    from twinframe.flows.engine import store as store_module
+
+    local = ArtifactStore(tmp_path)
+    local.commit("k", {"outputs": {}})
+    local.close()
+    assert _journal(tmp_path / "index" / "cache.db") == "wal"          # a local disk: the cheap journal
+    monkeypatch.setattr(store_module, "is_network_filesystem", lambda path: True)
+    shared = ArtifactStore(tmp_path)
+    shared.commit("k2", {"outputs": {}})
+    shared.save_run({"run_id": "20260101-000000-abcdef", "flow": "feature", "config": "/c.yaml", "started": 1.0,
+                     "finished": 2.0, "status": "ok", "stages": []})
+    assert shared.lookup("k") == {"outputs": {}}
+    shared.close()
+    for db in (tmp_path / "index" / "cache.db", *tmp_path.glob("*.sqlite")):
+        assert _journal(db) == "delete", db
+    assert not list(tmp_path.rglob("*-wal")) and not list(tmp_path.rglob("*-shm"))
+
+
+def _journal(db) -> str:
+    import contextlib
     import sqlite3
 
-    import diskcache
+    with contextlib.closing(sqlite3.connect(db)) as conn:      # closed: an open connection would hold the file
+        return conn.execute("PRAGMA journal_mode").fetchone()[0]
 
-    old = diskcache.Cache(str(tmp_path / "index"))                # diskcache's default: WAL
-    old.set("k", {"outputs": {}})
-    old.close()
-    store = ArtifactStore(tmp_path)
-    store.commit("k2", {"outputs": {}})
-    store.save_run({"run_id": "20260101-000000-abcdef", "flow": "feature", "config": "/c.yaml", "started": 1.0,
-                    "finished": 2.0, "status": "ok", "stages": []})
-    assert store.lookup("k") == {"outputs": {}}
-    store.close()
-    for db in (tmp_path / "index" / "cache.db", *tmp_path.glob("*.sqlite")):
-        with sqlite3.connect(db) as conn:
-            assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "delete", db
-    assert not list(tmp_path.rglob("*-wal")) and not list(tmp_path.rglob("*-shm"))
+
+MOUNTS = """/dev/vda1 / ext4 rw,relatime 0 0
+server:/export /shared nfs4 rw,vers=4.2 0 0
+/dev/vdb1 /shared/local-scratch xfs rw 0 0
+me@host:/data /mnt/my\\040data fuse.sshfs rw 0 0
+tmpfs /tmp tmpfs rw 0 0
+"""
+
+
+@pytest.mark.parametrize("path, network", [("/home/me/store", False), ("/shared/store", True), ("/shared", True),
+                                           ("/shared/local-scratch/store", False), ("/sharedother", False),
+                                           ("/mnt/my data/store", True), ("/tmp/x", False)])
+def test_the_filesystem_of_a_path_is_its_longest_mount_point(path, network):
+    from twinframe.flows.engine.filesystems import is_network_filesystem
+
+    assert is_network_filesystem(path, MOUNTS) is network
+
+
+def test_an_index_database_that_refuses_is_a_store_error_that_says_what_to_do(tmp_path, monkeypatch):
+    import sqlite3
+
+    from twinframe.core.errors import StoreError
+    from twinframe.flows.engine import store as store_module
+
+    def locked(self):
+        raise sqlite3.OperationalError("database is locked")
+    monkeypatch.setattr(store_module.ArtifactStore, "_open_index", locked)
+    with pytest.raises(StoreError, match="database is locked; if another twinframe process is using the store"):
+        ArtifactStore(tmp_path)
