@@ -58,10 +58,9 @@ def main() -> int:
             r["status"] = "failed" if i % 7 == 0 else "ok"
             (store.runs / f"{r['run_id']}.json").write_text(json.dumps(r))
         fill_s = time.perf_counter() - t0
-        records._ROWS.clear()
         t0 = time.perf_counter()
-        records.warm_rows(store)              # what `twinframe ui` does in the background when it starts
-        warm_s = time.perf_counter() - t0
+        store.records.runs(limit=1)           # records saved by runs are indexed as they are saved; these were not
+        index_s = time.perf_counter() - t0
         records._ROWS.clear()
         client = TestClient(create_app(store))     # no lifespan: every cache starts cold
         timed = {}
@@ -82,9 +81,9 @@ def main() -> int:
     for k, v in timed.items():
         print(f"  {k:<16} {v:>8.3f}")
     print(f"  {'run page':<16} {ui_run_s:>8.3f}")
-    print(f"reading every record into the row cache (the UI's start-up warm-up): {warm_s:.3f} s")
+    print(f"indexing the records written behind the store's back (once; runs index their own): {index_s:.3f} s")
     print(f"RESULT report page_bytes={size} page_s={report_s:.4f} first_page_s={first_s:.4f} runs={args.runs} "
-          + " ".join(f"{k}_s={v:.4f}" for k, v in timed.items()) + f" ui_run_page_s={ui_run_s:.4f} warm_s={warm_s:.4f}")
+          + " ".join(f"{k}_s={v:.4f}" for k, v in timed.items()) + f" ui_run_page_s={ui_run_s:.4f} index_s={index_s:.4f}")
     return 0
 
 

@@ -12,14 +12,17 @@ Module API (used by the runner, `twinframe.flows.inspect` and reports):
     RunIndex(root).latest_key_parts(config_id) -> {stage: key_parts}
     RunIndex(root).find(prefix_or_latest) -> the record (dict) of the newest matching run, or None
     RunIndex(root).runs(config=None, limit=None) -> [{run_id, flow, config, started, finished, status}], newest first
+    RunIndex(root).page(flow, status, config_contains, offset, limit) -> ([run_id], total), newest id first
     RunIndex(root).referenced_digests() -> set of every input and output digest of every stored run
 """
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import sqlite3
+import threading
 from pathlib import Path
 from typing import Iterator, Optional
 
@@ -37,16 +40,27 @@ CREATE TABLE IF NOT EXISTS refs (digest TEXT PRIMARY KEY);
 """
 
 
+def _locked(method):
+    """One thread at a time on the connection (the UI's server answers requests on many threads)."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+    return wrapper
+
+
 class RunIndex:
-    """The run-record index of one store root; safe to use from many processes at once."""
+    """The run-record index of one store root; safe to use from many processes, and threads, at once."""
 
     def __init__(self, root: Path):
         self.root = Path(root)
         self.runs_dir = self.root / "runs"
         self._db: Optional[sqlite3.Connection] = None
         self._in_memory = False
+        self._lock = threading.RLock()
 
     # ------------------------------------------------------------------ writing
+    @_locked
     def add(self, record: dict) -> None:
         """Index one record that was just saved as `runs/<run_id>.json`."""
         db = self._open()
@@ -54,12 +68,14 @@ class RunIndex:
             _insert(db, record)
 
     # ------------------------------------------------------------------ questions
+    @_locked
     def latest_key_parts(self, config_id: str) -> dict[str, dict]:
         """Key parts of each stage's latest ran-or-cached run for this config (what `status` compares with)."""
         db = self._synced()
         rows = db.execute("SELECT stage, key_parts FROM latest WHERE config = ?", (config_id,)).fetchall()
         return {stage: json.loads(parts) for stage, parts in rows}
 
+    @_locked
     def find(self, ref: str) -> Optional[dict]:
         """The newest run whose id starts with `ref` (`latest`: the newest run), read from its JSON file."""
         db = self._synced()
@@ -74,6 +90,7 @@ class RunIndex:
                 return rec
         return None
 
+    @_locked
     def runs(self, config: Optional[str] = None, limit: Optional[int] = None) -> list[dict]:
         """Summaries of stored runs, newest first (no stage details: read the record with `find`)."""
         db = self._synced()
@@ -85,10 +102,31 @@ class RunIndex:
         cols = ("run_id", "flow", "config", "started", "finished", "status")
         return [dict(zip(cols, row)) for row in db.execute(sql, args)]
 
+    @_locked
+    def page(self, flow: str = "", status: str = "", config_contains: str = "", offset: int = 0,
+             limit: int = 50) -> tuple[list[str], int]:
+        """Run ids of one page of the runs that match (newest run id first), and how many match in all."""
+        db = self._synced()
+        where, args = [], []
+        for column, value in (("flow", flow), ("status", status)):
+            if value:
+                where.append(f"{column} = ?")
+                args.append(value)
+        if config_contains:
+            where.append("instr(config, ?) > 0")          # a plain substring: no LIKE wildcards to escape
+            args.append(config_contains)
+        cond = (" WHERE " + " AND ".join(where)) if where else ""
+        total = db.execute("SELECT count(*) FROM runs" + cond, args).fetchone()[0]
+        ids = [r for (r,) in db.execute(f"SELECT run_id FROM runs{cond} ORDER BY run_id DESC LIMIT ? OFFSET ?",
+                                        [*args, int(limit), int(offset)])]
+        return ids, total
+
+    @_locked
     def referenced_digests(self) -> set[str]:
         db = self._synced()
         return {d for (d,) in db.execute("SELECT digest FROM refs")}
 
+    @_locked
     def close(self) -> None:
         if self._db is not None:
             self._db.close()
@@ -117,7 +155,7 @@ class RunIndex:
             return self._db
         path = self.root / DB_NAME
         try:
-            db = sqlite3.connect(str(path), timeout=60.0, isolation_level=None)
+            db = sqlite3.connect(str(path), timeout=60.0, isolation_level=None, check_same_thread=False)
             # Rollback journal, not WAL: WAL needs shared memory, which a store on a network filesystem lacks.
             db.execute("PRAGMA busy_timeout = 60000")
             with _write(db):
@@ -125,7 +163,7 @@ class RunIndex:
                     db.execute(statement)
                 db.execute("INSERT OR IGNORE INTO meta VALUES ('schema', ?)", (str(SCHEMA),))
         except sqlite3.Error:
-            db = sqlite3.connect(":memory:", isolation_level=None)   # read-only store: index in memory
+            db = sqlite3.connect(":memory:", isolation_level=None, check_same_thread=False)   # read-only store: index in memory
             for statement in _TABLES.split(";"):
                 db.execute(statement)
             self._in_memory = True

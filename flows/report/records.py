@@ -3,8 +3,8 @@
 Everything the report pages and the UI read about runs goes through `find_run` and `list_runs`, so a
 run-record index can replace the file scan here without touching the pages. Run ids begin with their
 start time (`YYYYmmdd-HHMMSS-xxxxxx`), so the file names sort newest last and a page of the unfiltered
-list reads only the records it shows; a filtered list reads each record once and keeps a small row
-per record, refreshed when the file changes.
+list reads only the records it shows; a filtered list asks the store's run index
+(`twinframe.flows.engine.records`) which runs match and reads only the page's records.
 """
 from __future__ import annotations
 
@@ -53,35 +53,29 @@ def find_run(store: ArtifactStore, ref: str) -> dict:
 
 def list_runs(store: ArtifactStore, *, flow: str = "", status: str = "", config: str = "",
               offset: int = 0, limit: int = 50) -> RunPage:
-    """Rows of the run list, newest first, filtered by flow, status and a config-path substring."""
+    """Rows of the run list, newest first, filtered by flow, status and a config-path substring.
+
+    The filter is answered by the store's run index; only the records of the page shown are read.
+    """
     names = list(reversed(_run_names(store)))
     if not (flow or status or config):
         rows = [r for r in (_row_of(store, n) for n in names[offset: offset + limit]) if r is not None]
         return RunPage(rows, len(names), offset, limit)
-    matched = []
-    for n in names:
-        row = _row_of(store, n)
-        if row is None or (flow and row["flow"] != flow) or (status and row["status"] != status) \
-                or (config and config not in row["config"]):
-            continue
-        matched.append(row)
-    return RunPage(matched[offset: offset + limit], len(matched), offset, limit)
+    ids, total = store.records.page(flow=flow, status=status, config_contains=config, offset=offset, limit=limit)
+    rows = [r for r in (_row_of(store, n) for n in ids) if r is not None]
+    return RunPage(rows, total, offset, limit)
 
 
 def previous_run(store: ArtifactStore, rec: dict) -> Optional[str]:
     """The run id of the newest run of the same config that started before `rec`, if any."""
-    rows = list_runs(store, config=rec.get("config", ""), limit=10**9).rows
-    older = [r for r in rows if r["config"] == rec.get("config") and r["run_id"] != rec.get("run_id")
-             and r["started"] <= rec.get("started", 0)]
+    rows = store.records.runs(config=str(rec.get("config", "")))       # newest first, from the run index
+    older = [r for r in rows if r["run_id"] != rec.get("run_id") and r["started"] <= rec.get("started", 0)]
     return older[0]["run_id"] if older else None
 
 
-def warm_rows(store: ArtifactStore) -> int:
-    """Read every run record once into the row cache (the UI does this in the background at start)."""
-    names = _run_names(store)
-    for n in names:
-        _row_of(store, n)
-    return len(names)
+def catch_up(store: ArtifactStore) -> int:
+    """Index the run records written without the store (copied in by hand, or by an older twinframe)."""
+    return len(store.records.runs(limit=1))
 
 
 def run_row(rec: dict) -> dict:

@@ -111,8 +111,8 @@ def create_app(store: ArtifactStore) -> Starlette:
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
-        # the first filtered list would read every record; do that before anyone asks
-        threading.Thread(target=records.warm_rows, args=(store,), daemon=True, name="twinframe-ui-warm").start()
+        # records copied into runs/ by hand are indexed on the first question; ask it before anyone does
+        threading.Thread(target=records.catch_up, args=(store,), daemon=True, name="twinframe-ui-index").start()
         yield
 
     routes = [Route("/", run_list), Route("/api/runs", runs_json), Route("/runs/{run_id}", run_page),
