@@ -11,8 +11,12 @@ import ast
 import hashlib
 import importlib.util
 import inspect
+import json
+import os
+import tempfile
 import types
 from functools import lru_cache
+from pathlib import Path
 from typing import Any, Callable, Iterable
 
 PROJECT = "twinframe"
@@ -62,12 +66,13 @@ def closure(roots: tuple[str, ...]) -> tuple[str, ...]:
             continue
         seen.add(name)
         todo += [m for m in _imports(name, frozenset(tops)) if m not in seen]
+    save_import_cache()
     return tuple(sorted(seen))
 
 
 def cache_clear() -> None:
     """Forget what was read (after a source file changed in the same process, as tests do)."""
-    for f in (source_hash, closure, _imports, _spec, _source):
+    for f in (source_hash, closure, _imports, _spec, _source, _import_cache):
         f.cache_clear()
 
 
@@ -123,10 +128,72 @@ def _imports(name: str, tops: frozenset[str]) -> tuple[str, ...]:
     parent packages. Modules of other packages are never looked up: finding one would import its parents."""
     ours = lambda m: m.split(".")[0] in tops and _origin(m) is not None   # noqa: E731
     found = {".".join(name.split(".")[:k]) for k in range(1, name.count(".") + 1)}
-    for node in ast.walk(ast.parse(_source(name))):
-        if isinstance(node, ast.Import):
-            found |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            found.add(node.module)
-            found |= {f"{node.module}.{a.name}" for a in node.names if ours(f"{node.module}.{a.name}")}
+    for kind, module, names in _import_statements(_source(name)):
+        if kind == "import":
+            found |= set(names)
+        else:
+            found.add(module)
+            found |= {f"{module}.{a}" for a in names if ours(f"{module}.{a}")}
     return tuple(sorted(m for m in found if ours(m)))
+
+
+def _import_statements(source: bytes) -> list:
+    """[("import", None, [names]) | ("from", module, [names])] of a source, absolute imports only.
+
+    Parsing is most of a code version's cost (0.4 s for a stage's closure), so what a source imports is
+    kept in the user's cache, by the source's hash: an edited file is a new entry, never a stale one.
+    """
+    digest = hashlib.sha256(source).hexdigest()
+    cache = _import_cache()
+    if digest in cache:
+        return cache[digest]
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found.append(("import", None, [a.name for a in node.names]))
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.append(("from", node.module, [a.name for a in node.names]))
+    cache[digest] = found
+    _import_cache_dirty.append(digest)
+    return found
+
+
+_import_cache_dirty: list[str] = []
+
+
+@lru_cache(maxsize=1)
+def _import_cache() -> dict:
+    try:
+        data = json.loads(_import_cache_path().read_text())
+        return data if isinstance(data, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _import_cache_path() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "twinframe" / "imports-v1.json"
+
+
+def save_import_cache() -> None:
+    """Write what this process parsed to the user's cache (temp file and rename; a lost race loses nothing)."""
+    if not _import_cache_dirty:
+        return
+    path = _import_cache_path()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        on_disk = {}
+        try:
+            on_disk = json.loads(path.read_text())
+        except (OSError, ValueError):
+            pass
+        merged = {**(on_disk if isinstance(on_disk, dict) else {}), **_import_cache()}
+        if len(merged) > 20_000:                       # old sources pile up over many edits: start over
+            merged = {k: _import_cache()[k] for k in _import_cache_dirty if k in _import_cache()}
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".imports-")
+        with os.fdopen(fd, "w") as f:
+            json.dump(merged, f)
+        os.replace(tmp, path)
+        _import_cache_dirty.clear()
+    except OSError:                                    # a read-only home: parse again next time
+        pass

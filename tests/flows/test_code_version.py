@@ -200,3 +200,23 @@ def test_a_stage_reruns_for_changed_code_deep_in_its_imports_and_only_it(tmp_pac
     assert statuses["b"][0] == "cached"
     assert run.get("a.num").value == 41
     assert {k: v[0] for k, v in run_all()[0].items()} == {"a": "cached", "b": "cached"}
+
+
+def test_what_a_source_imports_is_kept_by_its_hash_and_a_bad_cache_file_is_ignored(tmp_path, monkeypatch):
+    from twinframe.flows.engine import code_version as cv
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    cv.cache_clear()
+    a, b = b"import os\nfrom json import dumps\n", b"import os\nimport twinframe.core.errors\n"
+    assert cv._import_statements(a) == [("import", None, ["os"]), ("from", "json", ["dumps"])]
+    cv.save_import_cache()
+    cv.cache_clear()                                     # a new process: the answer comes from the file
+    assert cv._import_statements(a) == [["import", None, ["os"]], ["from", "json", ["dumps"]]]
+    assert cv._import_statements(b) == [("import", None, ["os"]), ("import", None, ["twinframe.core.errors"])]
+    (tmp_path / "twinframe" / "imports-v1.json").write_text("{not json")
+    cv.cache_clear()
+    assert cv._import_statements(b)[1] == ("import", None, ["twinframe.core.errors"])
+    cv.save_import_cache()                               # and the bad file is replaced by a good one
+    cv.cache_clear()
+    assert cv._import_statements(b)[1] == ["import", None, ["twinframe.core.errors"]]
+    cv.cache_clear()
