@@ -160,6 +160,14 @@ class SimulatedDofbot:
         with self._lock:
             return [r.servo_deg for r in self.received if r.kind == "move6" and r.accepted]
 
+    def wait_for_moves(self, n: int, timeout_s: float = 10.0) -> list[list[float]]:
+        """The accepted moves once there are at least `n` (or when `timeout_s` has passed): the arm's
+        protocol has no acknowledgement, so a sender is done before this side has read the last frame."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.moves()) < n and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return self.moves()
+
     def records(self) -> list[dict]:
         with self._lock:
             return [asdict(r) for r in self.received]

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import json
 
 import numpy as np
@@ -32,7 +33,7 @@ def test_pointing_run_sends_exactly_the_planned_commands(tmp_path, wheel_jpg):
                "arm": {"link": arm.tcp_url, "protocol": "seed-tcp", "execute": True, **FAST_ARM},
                "stages": {"dispatch": {"move_time_ms": 20}}}
         res = api.execute(api.load(None, data=cfg), store=ArtifactStore(tmp_path / "s"), use_prefect=False)
-        moves = arm.moves()
+        moves = arm.wait_for_moves(len(res.as_json().get("dispatch", {}).get("commands", [])))
     assert res.error is None, res.error
     out = res.as_json()
     assert out["quadrant"] == truth.quadrant("orange")
@@ -75,7 +76,8 @@ def test_prompt_loop_asks_again_after_not_recognized(prefect_api, tmp_path, whee
                                   set=[f"arm.{k}={v}" for k, v in FAST_ARM.items()], store=tmp_path / "s",
                                   json=False, debug=False)
         rc = _point(args, ask=lambda prompt: next(asked), say=said.append)
-        moves = arm.moves()
+        sent = re.search(r"(\d+) commands sent", said[1] if len(said) > 1 else "")
+        moves = arm.wait_for_moves(int(sent.group(1)) if sent else 0)
     assert rc == 0
     assert said[0].startswith("not recognized") and "ask again" in said[0]
     assert said[1].startswith("lower left") and "sent to the arm" in said[1]

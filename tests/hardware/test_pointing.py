@@ -31,7 +31,7 @@ def test_pointing_end_to_end_against_the_simulator():
         picture = capture_image(f"{host}:{port}", timeout_s=2)
         label, target, plan = _point(picture, "point to the orange colour", ColourQuadrant(), model, wheel, motion)
         log = dispatch(plan, model, DispatchConfig(link=arm.tcp_url, protocol="seed-tcp", execute=True, **FAST))
-        received = arm.moves()
+        received = arm.wait_for_moves(len(plan.commands))
     assert label == truth.quadrant("orange") == "upper_right"
     assert log.completed and received == [c.servo_deg for c in plan.commands]
     approach = next(c for c in plan.commands if c.pose == "approach")
@@ -71,7 +71,7 @@ def test_answer_outside_the_label_set_is_a_clear_failure_and_nothing_moves():
             point_and_send(_Chatty())
         assert arm.received == []
         label, plan, log = point_and_send(ColourQuadrant())   # the same link and path reach the arm with a label
-        received = arm.moves()
+        received = arm.wait_for_moves(len(plan.commands))
     assert label == truth.quadrant("orange") and log.completed
     assert received == [c.servo_deg for c in plan.commands] and len(received) >= 3
     assert [r.kind for r in arm.received] == ["move6"] * len(received)   # nothing else arrived before
