@@ -2,8 +2,8 @@
 from __future__ import annotations
 
 import argparse
-import re
 import json
+import re
 
 import numpy as np
 import pytest
