@@ -31,7 +31,9 @@ class IsolateConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     voxel_size_m: float = Field(0.004, gt=0.0)        # working resolution of plane fit and clustering
-    plane_distance_m: float = Field(0.004, gt=0.0)    # RANSAC inlier band; points within it belong to the plane
+    plane_distance_m: float = Field(0.004, gt=0.0)    # RANSAC inlier band, and the widest the support band may be
+    band_sigmas: float = Field(3.5, gt=0.0)          # support band: this many times the plane fit's own noise ...
+    min_band_m: float = Field(0.0015, gt=0.0)         # ... but never thinner than this
     min_plane_share: float = Field(0.2, gt=0.0, le=1.0)  # a support plane holds at least this share of points
     support_margin_m: float = Field(0.01, ge=0.0)     # the plane must reach this far past the objects on every side
     cluster_gap_m: float = Field(0.012, gt=0.0)       # points closer than this belong to one object
@@ -39,7 +41,12 @@ class IsolateConfig(BaseModel):
     min_object_share: float = Field(0.01, gt=0.0, lt=1.0)  # ... and so are clusters with fewer of the points above
     min_match: float = Field(0.25, ge=0.0, le=1.0)    # best match below this: the tool is not in view (error)
     ambiguity_ratio: float = Field(0.8, gt=0.0, le=1.0)  # runner-up at or above this share of the best: error
-    n_registered: int = Field(3, ge=0)               # candidates checked by a quick registration of the twin
+    n_registered: int = Field(6, ge=0)               # candidates checked by a quick registration of the twin
+    shape_weight: float = Field(0.1, ge=0.0)         # exponent of the footprint-and-height match in the score
+    scale_free: float = Field(1.1, ge=1.0)           # registration scales within this factor of 1 cost nothing ...
+    scale_sigma: float = Field(0.8, gt=0.0)          # ... beyond it the size prior falls off with this log-scale width
+    merge_gap_m: float = Field(0.03, ge=0.0)          # clusters this close to a candidate may be parts of it
+    n_merge_leaders: int = Field(2, ge=0)            # candidates (best first) that may take in such parts
     seed: int = 0
 
 
@@ -105,7 +112,7 @@ def isolate(cloud: PointCloud, twin: TwinFeature, camera: CameraInfo, pick: Pick
     plane = _dominant_plane(work, eye, cfg) if len(work) >= 50 else None
     clusters: list[dict] = []
     if plane is not None:
-        n, d, on_plane, above = plane
+        n, d, on_plane, above, band = plane
         labels[on_plane] = 0
         labels[above] = _clusters(work, above, cfg)
         clusters = _describe(work, labels, n, d, eye, cfg)
@@ -117,15 +124,16 @@ def isolate(cloud: PointCloud, twin: TwinFeature, camera: CameraInfo, pick: Pick
                    "reason": "no support plane under the points: an isolated object, passed through unchanged"}
         return cloud, Isolation(summary, PointCloud(work, labels=labels.astype(np.int32)))
     try:
-        chosen, method = _choose(clusters, work, labels, twin, camera, pick, S, cfg)
+        chosen, method = _choose(clusters, work, labels, twin, camera, pick, S, cfg, (n, d, eye))
     except _WholeObject as whole:
         labels[:] = -1
         summary = {"support": None, "clusters": [_jsonable(c) for c in clusters], "chosen": None,
                    "pick": pick.describe(), "passthrough": True, "reason": str(whole)}
         return cloud, Isolation(summary, PointCloud(work, labels=labels.astype(np.int32)))
     table2cloud = _table_frame(n, d, clusters[chosen])
-    keep = _full_points_of(full, work, labels, clusters[chosen]["id"], n, d, cfg)
+    keep = _full_points_of(full, work, labels, clusters[chosen]["id"], n, d, band, cfg)
     summary = {"support": {"normal": [float(v) for v in n], "offset_m": float(d), "points": int(on_plane.sum()),
+                           "band_m": round(band, 6),
                            "table2cloud": np.round(table2cloud, 10).tolist()},
                "clusters": [_jsonable(c) for c in clusters], "chosen": int(clusters[chosen]["id"]),
                "pick": pick.describe(), "method": method, "passthrough": False,
@@ -142,8 +150,12 @@ def _downsample(points: np.ndarray, voxel_m: float) -> np.ndarray:
 
 
 def _dominant_plane(work: np.ndarray, eye: np.ndarray, cfg: IsolateConfig):
-    """(normal toward the sensor, offset, on-plane mask, above-plane mask) of the dominant plane (RANSAC) when
-    it holds min_plane_share of the points and some stand above it, else None."""
+    """(normal toward the sensor, offset, on-plane mask, above-plane mask) of the dominant plane (RANSAC, then
+    refitted to its inliers) when it holds min_plane_share of the points and some stand above it, else None.
+
+    The support band is the plane's own noise (band_sigmas robust sigmas of the inliers' residuals, between
+    min_band_m and plane_distance_m), not the RANSAC band: a fixed 4 mm band swallows a plate's floor, a
+    frying pan's cooking surface or a blade lying flat, while a sensor's noise on the table is often 1 mm."""
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(work))
     o3d.utility.random.seed(cfg.seed)
     (a, b, c, d), inliers = pcd.segment_plane(cfg.plane_distance_m, 3, 500)
@@ -152,14 +164,27 @@ def _dominant_plane(work: np.ndarray, eye: np.ndarray, cfg: IsolateConfig):
     n = np.array([a, b, c], np.float64)
     scale = np.linalg.norm(n)
     n, d = n / scale, d / scale
+    n, d = _refit(work[np.asarray(inliers, np.int64)], n, d)
     if n @ eye + d < 0:                          # the normal points to the sensor's side
         n, d = -n, -d
     dist = work @ n + d
-    on_plane = np.abs(dist) <= cfg.plane_distance_m
-    above = dist > cfg.plane_distance_m
+    inl = np.abs(dist) <= cfg.plane_distance_m
+    sigma = 1.4826 * float(np.median(np.abs(dist[inl])))
+    band = float(np.clip(cfg.band_sigmas * sigma, cfg.min_band_m, cfg.plane_distance_m))
+    on_plane = np.abs(dist) <= band
+    above = dist > band
     if above.sum() < 20:
         return None
-    return n, d, on_plane, above
+    return n, d, on_plane, above, band
+
+
+def _refit(points: np.ndarray, n: np.ndarray, d: float) -> tuple[np.ndarray, float]:
+    """The least-squares plane (unit normal on n's side, offset) through points: RANSAC's plane rests on three
+    samples, so its tilt carries their noise, which a thin band would turn into a slope of false objects."""
+    c = points.mean(0)
+    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
+    m = vt[2] if vt[2] @ n >= 0 else -vt[2]
+    return m, float(-m @ c)
 
 
 def _surrounds(work: np.ndarray, on_plane: np.ndarray, obj: np.ndarray, n: np.ndarray, margin: float) -> bool:
@@ -208,35 +233,40 @@ def _clusters(work: np.ndarray, above: np.ndarray, cfg: IsolateConfig) -> np.nda
 def _describe(work: np.ndarray, labels: np.ndarray, n: np.ndarray, d: float, eye: np.ndarray,
               cfg: IsolateConfig) -> list[dict]:
     """One summary per object-sized cluster: id, points, centroid, footprint (long, short) and height (m)."""
-    e1, e2 = basis_across(n)
     n_above = max(int((labels > 0).sum()), 1)
     out = []
     for k in range(1, int(labels.max()) + 1 if len(labels) and labels.max() > 0 else 1):
         sel = labels == k
-        pts = work[sel]
-        if len(pts) < max(10, cfg.min_object_share * n_above):
+        if sel.sum() < max(10, cfg.min_object_share * n_above):
             labels[sel] = -1
             continue
-        uv = np.stack([pts @ e1, pts @ e2], 1)
-        uv -= uv.mean(0)
-        _, vecs = np.linalg.eigh(np.cov(uv.T))
-        span = np.percentile(uv @ vecs, 98, axis=0) - np.percentile(uv @ vecs, 2, axis=0)
-        height = float(np.percentile(pts @ n + d, 98))
-        long_, short = float(span.max()), float(span.min())
-        if max(long_, height) < cfg.min_object_size_m:
+        c = _summary(work[sel], k, n, d, eye)
+        if max(c["footprint_m"][0], c["height_m"]) < cfg.min_object_size_m:
             labels[sel] = -1
             continue
-        axis2 = vecs[:, int(np.argmax(span))]
-        centroid = pts.mean(0)
-        out.append({"id": k, "points": int(len(pts)), "centroid": centroid, "footprint_m": (long_, short),
-                    "height_m": max(height, 0.0), "long_axis": axis2[0] * e1 + axis2[1] * e2,
-                    "distance_m": float(np.linalg.norm(centroid - eye))})
+        out.append(c)
     return out
+
+
+def _summary(pts: np.ndarray, k: int, n: np.ndarray, d: float, eye: np.ndarray) -> dict:
+    """id, points, centroid, footprint (long, short, along the footprint's principal axes, 2nd to 98th
+    percentile), height over the plane (98th percentile), long axis and distance to the sensor of one cluster."""
+    e1, e2 = basis_across(n)
+    uv = np.stack([pts @ e1, pts @ e2], 1)
+    uv -= uv.mean(0)
+    _, vecs = np.linalg.eigh(np.cov(uv.T))
+    span = np.percentile(uv @ vecs, 98, axis=0) - np.percentile(uv @ vecs, 2, axis=0)
+    height = float(np.percentile(pts @ n + d, 98))
+    axis2 = vecs[:, int(np.argmax(span))]
+    centroid = pts.mean(0)
+    return {"id": k, "points": int(len(pts)), "centroid": centroid, "footprint_m": (float(span.max()), float(span.min())),
+            "height_m": max(height, 0.0), "long_axis": axis2[0] * e1 + axis2[1] * e2,
+            "distance_m": float(np.linalg.norm(centroid - eye))}
 
 
 # ---------------------------------------------------------------- choosing the object
 
-def _choose(clusters, work, labels, twin, camera, pick: Pick, S, cfg) -> tuple[int, str]:
+def _choose(clusters, work, labels, twin, camera, pick: Pick, S, cfg, plane) -> tuple[int, str]:
     """Index into clusters of the object, and how it was chosen."""
     if pick.kind == "largest":
         return int(np.argmax([c["points"] for c in clusters])), "largest"
@@ -252,7 +282,7 @@ def _choose(clusters, work, labels, twin, camera, pick: Pick, S, cfg) -> tuple[i
         return best, f"point {list(pick.point)}"
     if pick.kind == "box":
         return _pick_box(clusters, work, labels, camera, pick, S)
-    return _match(clusters, work, labels, twin, cfg)
+    return _match(clusters, work, labels, twin, cfg, plane)
 
 
 def _pick_box(clusters, work, labels, camera: CameraInfo, pick: Pick, S) -> tuple[int, str]:
@@ -275,30 +305,35 @@ def _pick_box(clusters, work, labels, camera: CameraInfo, pick: Pick, S) -> tupl
     return best, f"box {list(pick.box)}"
 
 
-def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig) -> tuple[int, str]:
-    """The cluster whose shape best matches the twin: footprint and height against the twin's resting poses
-    (size and elongation), then a quick registration of the twin onto the best and on any candidate of at
-    least half its shape score (at most n_registered)."""
+def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane) -> tuple[int, str]:
+    """The cluster that best matches the twin. Every candidate (at most n_registered, the likeliest shapes first)
+    gets a quick registration of the twin; its score is the registration's fitness x coverage, times a size prior
+    on the scale the registration found and, softly, the footprint-and-height match to the twin's resting poses.
+
+    The registration decides because it sees the shape itself: a measuring cup's handle makes its footprint long
+    where the twin's cup is round, yet the twin fits it; a knife's footprint is a spatula's, scaled down. The
+    footprint match weighs little (shape_weight) for that reason, and the size prior is what tells the knife from
+    the spatula: the twin has its category's usual size, and another make rarely differs from it by far."""
     poses = _resting_dims(np.asarray(twin.mesh.vertices, np.float64), np.asarray(twin.mesh.faces, np.int64),
                           cfg.seed)
     for c in clusters:
         c["shape_score"] = _shape_score(c, poses)
         c["score"] = c["shape_score"]
-    order = sorted(range(len(clusters)), key=lambda i: -clusters[i]["shape_score"])
-    check = [i for i in order[:max(cfg.n_registered, 1)]
-             if clusters[i]["shape_score"] >= 0.5 * clusters[order[0]]["shape_score"]]
+    order = sorted(range(len(clusters)), key=lambda i: (-clusters[i]["shape_score"], -clusters[i]["points"]))
     fitter = None
     if cfg.n_registered > 0:
         fitter = _QuickFit(twin, cfg)
-        for i in check:
+        for i in order[:cfg.n_registered]:
             c = clusters[i]
-            c["fit_score"] = fitter(work[labels == c["id"]])
-            c["score"] = float(c["shape_score"] * c["fit_score"])
+            _score(c, fitter.fit(work[labels == c["id"]]), cfg)
+        for i in order[cfg.n_registered:]:
+            clusters[i]["score"] = 0.0                  # not registered: no evidence that it is the tool
+        _merge_split(clusters, work, labels, fitter, poses, cfg, plane)
     ranked = sorted(range(len(clusters)), key=lambda i: -clusters[i]["score"])
     best = ranked[0]
     top = clusters[best]["score"]
     if top < cfg.min_match:
-        whole = (fitter if cfg.n_registered > 0 else _QuickFit(twin, cfg))(work)
+        whole = (fitter if cfg.n_registered > 0 else _QuickFit(twin, cfg)).fit(work)[0]
         if whole >= cfg.min_match:            # the "plane" is a face of the object itself (a drill's flank)
             raise _WholeObject(f"no object on the plane matches the twin (best {top:.2f}) but the whole cloud does "
                                f"(fit {whole:.2f}): the plane is a face of the object, passed through unchanged")
@@ -316,13 +351,56 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig) -> tup
     return best, "shape match to the twin"
 
 
+def _score(c: dict, fitted: tuple[float, float], cfg: IsolateConfig) -> None:
+    c["fit_score"], c["fit_scale"] = fitted
+    c["size_prior"] = _size_prior(c["fit_scale"], cfg)
+    c["score"] = float(c["fit_score"] * c["size_prior"] * c["shape_score"] ** cfg.shape_weight)
+
+
+def _merge_split(clusters: list[dict], work, labels, fitter: "_QuickFit", poses, cfg: IsolateConfig, plane) -> None:
+    """Join to each leading candidate the clusters near it (within merge_gap_m) whose union with it matches the
+    twin at least as well: a thin part seen edge-on or lost in the band (a mug's or measuring cup's handle, a
+    drill's grip) splits one object in two, and the twin, which has that part, fits the union better. A
+    neighbouring object does not: its points lie off the twin. clusters and labels are changed in place."""
+    from scipy.spatial import cKDTree
+
+    n, d, eye = plane
+    top = max(c["score"] for c in clusters)
+    leaders = [c for c in sorted(clusters, key=lambda c: -c["score"]) if c["score"] >= 0.5 * top][:cfg.n_merge_leaders]
+    for lead in leaders:
+        if lead not in clusters:
+            continue                                 # already joined to a better leader
+        for other in sorted(clusters, key=lambda c: -c["points"]):
+            if other is lead or other["score"] > lead["score"]:
+                continue                             # a better candidate is never swallowed
+            a, b = work[labels == lead["id"]], work[labels == other["id"]]
+            if cKDTree(a).query(b, distance_upper_bound=cfg.merge_gap_m)[0].min() > cfg.merge_gap_m:
+                continue
+            union = _summary(np.concatenate([a, b]), lead["id"], n, d, eye)
+            union["shape_score"] = _shape_score(union, poses)
+            _score(union, fitter.fit(np.concatenate([a, b])), cfg)
+            if union["score"] < lead["score"]:
+                continue
+            labels[labels == other["id"]] = lead["id"]
+            union["merged"] = sorted(lead.get("merged", []) + [other["id"]] + other.get("merged", []))
+            clusters.remove(other)
+            lead.clear()
+            lead.update(union)
+
+
+def _size_prior(scale: float, cfg: IsolateConfig) -> float:
+    """1 for a registration scale within a factor scale_free of the twin's size, falling off as a Gaussian of
+    width scale_sigma in log scale beyond it."""
+    excess = max(0.0, abs(float(np.log(max(scale, 1e-6)))) - float(np.log(cfg.scale_free)))
+    return float(np.exp(-(excess / cfg.scale_sigma) ** 2))
+
+
 class _WholeObject(Exception):
     """Raised inside the choice when the whole cloud, not one object on the plane, is the twin's match."""
 
 
 class _QuickFit:
-    """fitness x coverage of a quick, coarse registration of the twin onto one cluster (0 when it fails); the
-    twin is sampled once for all clusters."""
+    """A quick, coarse registration of the twin onto one cluster; the twin is sampled once for all clusters."""
 
     def __init__(self, twin: TwinFeature, cfg: IsolateConfig):
         from twinframe.tasks.register.stage import RegisterConfig
@@ -333,7 +411,8 @@ class _QuickFit:
                                   local_refine=False, min_points=50, seed=cfg.seed)
         self.tw = sample_twin(twin, self.vox, cfg.seed, max_points=3000)
 
-    def __call__(self, points: np.ndarray) -> float:
+    def fit(self, points: np.ndarray) -> tuple[float, float]:
+        """(fitness x coverage in [0, 1], the scale of the twin's fitted similarity); (0, 1) when it fails."""
         from twinframe.tasks.register.align import Side, agreement
         from twinframe.tasks.register.default import align_default
         from twinframe.tasks.register.prep import prepare_cloud
@@ -341,14 +420,17 @@ class _QuickFit:
         try:
             prepared = prepare_cloud(points, self.vox, self.cfg.min_points)
         except PipelineError:
-            return 0.0
+            return 0.0, 1.0
         if len(prepared.points) < 30:
-            return 0.0
+            return 0.0, 1.0
         pose, _ = align_default(self.tw, prepared, np.eye(4), 0.0, self.cfg, [])
-        fit, cover, _ = (float(a[0]) for a in agreement(pose, Side(self.tw.points, self.tw.normals, self.tw.tree),
-                                                       self.tw.scene, Side(prepared.points, prepared.normals,
-                                                                           prepared.tree), 1.5 * self.vox))
-        return float(np.clip(fit * cover, 0.0, 1.0))
+        twin, cloud = Side(self.tw.points, self.tw.normals, self.tw.tree), Side(prepared.points, prepared.normals,
+                                                                              prepared.tree)
+        # fitness x coverage at a coarse and at a sharper inlier distance, averaged: the coarse one forgives another
+        # make's proportions, the sharper one tells a mug from a bowl of its size
+        fc = [float(f[0] * c[0]) for f, c, _ in (agreement(pose, twin, self.tw.scene, cloud, k * self.vox)
+                                                 for k in (1.5, 1.0))]
+        return float(np.clip(np.mean(fc), 0.0, 1.0)), float(pose.s[0])
 
 
 def _resting_dims(vertices: np.ndarray, faces: np.ndarray, seed: int = 0) -> list[np.ndarray]:
@@ -412,12 +494,19 @@ def _table_frame(n: np.ndarray, d: float, cluster: dict) -> np.ndarray:
     return frame_from_axes(origin, n, cluster["long_axis"], z_is_unit=True)
 
 
-def _full_points_of(full, work, labels, cid, n, d, cfg) -> np.ndarray:
-    """(N,) bool over the full-resolution cloud: above the plane band and within a voxel of the cluster."""
+def _full_points_of(full, work, labels, cid, n, d, band, cfg) -> np.ndarray:
+    """(N,) bool over the full-resolution cloud: above the support band and within a voxel of the cluster. The
+    full-resolution points are noisier than the voxel means the band was measured on, so their own band is
+    measured again on them (the same rule), or the table round the object's foot would come along."""
     from scipy.spatial import cKDTree
 
     sel = labels == cid
-    near = np.flatnonzero((full @ n + d) > cfg.plane_distance_m)
+    h = full @ n + d
+    near_plane = np.abs(h) <= cfg.plane_distance_m
+    if near_plane.sum() >= 50:
+        sigma = 1.4826 * float(np.median(np.abs(h[near_plane])))
+        band = max(band, float(np.clip(cfg.band_sigmas * sigma, cfg.min_band_m, cfg.plane_distance_m)))
+    near = np.flatnonzero(h > band)
     dist, _ = cKDTree(work[sel]).query(full[near], distance_upper_bound=1.5 * cfg.voxel_size_m, workers=-1)
     keep = np.zeros(len(full), bool)
     keep[near[np.isfinite(dist)]] = True
