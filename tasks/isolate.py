@@ -1,12 +1,14 @@
 """isolate: the task's object out of a tabletop scene: support plane removed, the rest split into objects, one chosen.
 
-Steps: voxel-downsample; RANSAC for the dominant plane; it is a *support* only when the points off it
-lie on the sensor's side and the plane reaches past them on every side (a table under objects; a
-plate's floor or a knife's blade is not); the points above it are split into objects by Euclidean
-clustering (DBSCAN-like: isolated points dropped, then connected components at cluster_gap_m); the
-object is the cluster whose shape best matches the twin (its footprint and height against the
-twin's resting poses, then a quick registration of the twin onto the closest candidates), or the
-one `pick` names. A cloud without a support plane (an isolated object) passes through unchanged.
+Steps: voxel-downsample; RANSAC for the dominant plane, refitted to its inliers; it is a *support* only when
+the points off it lie on the sensor's side and the plane reaches past them on every side (a table under
+objects; a plate's floor or a knife's blade is not); the support band is the plane's own noise, so what stands
+a few millimetres over the table (a plate's floor, a pan's cooking surface) stays an object; the points above
+it are split into objects by Euclidean clustering (DBSCAN-like: isolated points dropped, then connected
+components at cluster_gap_m); the object is the cluster the twin fits best (a quick registration of the twin
+onto each candidate, with a size prior on its scale and, weakly, the footprint and height against the twin's
+resting poses), with the clusters near it that fit the twin with it (a part split off), or the one `pick`
+names. A cloud without a support plane (an isolated object) passes through unchanged.
 """
 from __future__ import annotations
 

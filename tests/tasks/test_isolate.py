@@ -172,3 +172,51 @@ def test_a_face_of_the_object_with_a_bump_on_it_is_not_a_table():
     cloud = simulate_capture(mesh, T, CaptureConfig(resolution_px=(320, 240), outlier_fraction=0.0))
     out, iso = isolate(cloud, twin_mesh, NO_CAMERA, Pick(), CFG)
     assert out is cloud and iso.summary["passthrough"] and "face of the object" in iso.summary["reason"]
+
+
+def test_the_support_band_follows_the_sensor_noise_and_keeps_a_plate_floor():
+    """A plate's floor stands a few millimetres over the table: a band set by the plane fit's own noise keeps it,
+    where a fixed RANSAC band would take it for table."""
+    sc = scene("plate", "serving_surface", ("mug", "screwdriver"), 6)
+    pts, _ = sc.cloud()
+    obj, iso = isolate(PointCloud(pts), twin("plate", "serving_surface"), NO_CAMERA, Pick(), CFG)
+    precision, recall = _object_share(obj, sc)
+    assert iso.summary["support"]["band_m"] < CFG.plane_distance_m
+    assert precision > 0.95 and recall > 0.9, (precision, recall, iso.summary["clusters"])
+
+
+def test_an_object_of_the_twins_size_beats_a_smaller_one_of_its_shape():
+    """The same hammer at 0.55 of its size beside it fits the twin as well once scaled, so the size prior on the
+    registration's scale decides (a knife beside a spatula)."""
+    import trimesh
+
+    hammer = shapes.make_object("hammer")
+    small = trimesh.Trimesh(np.asarray(hammer.vertices) * 0.55, np.asarray(hammer.faces), process=False)
+    gt = hammer.features["striking_face"]
+    sc = simulate_scene(hammer, feature_samples(gt.feature2object, gt.extent_m, "plane"), [("hammer", small)],
+                        SceneConfig(resolution_px=(320, 320), seed=4))
+    pts, _ = sc.cloud()
+    obj, iso = isolate(PointCloud(pts), twin("hammer", "striking_face"), NO_CAMERA, Pick(), CFG)
+    assert _object_share(obj, sc)[0] > 0.97, iso.summary["clusters"]
+    chosen = next(c for c in iso.summary["clusters"] if c["id"] == iso.summary["chosen"])
+    other = max((c for c in iso.summary["clusters"] if c["id"] != chosen["id"]), key=lambda c: c["score"])
+    assert chosen["size_prior"] > 0.9 > other["size_prior"]
+
+
+def test_an_object_split_in_two_is_joined_again():
+    """A gap across the hammer's handle (a part lost to the sensor) makes two clusters; the twin fits their union
+    better than either, so both are kept as one object."""
+    sc = scene("hammer", "striking_face", ("mug", "salt_shaker"), 0)
+    pts, part = sc.cloud()
+    on = pts[part == 1]
+    axis = np.linalg.svd(on - on.mean(0), full_matrices=False)[2][0]
+    t = (pts - on.mean(0)) @ axis
+    gap = (part == 1) & (np.abs(t - np.percentile(t[part == 1], 30)) < 0.009)    # an 18 mm slab across the handle
+    obj, iso = isolate(PointCloud(pts[~gap]), twin("hammer", "striking_face"), NO_CAMERA, Pick(), CFG)
+    chosen = next(c for c in iso.summary["clusters"] if c["id"] == iso.summary["chosen"])
+    assert chosen.get("merged"), iso.summary["clusters"]
+    K = sc.K
+    p = obj.points
+    u = np.rint(K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]).astype(int)
+    v = np.rint(K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]).astype(int)
+    assert np.mean(sc.part[v, u] == 1) > 0.97 and np.sum(sc.part[v, u] == 1) > 0.85 * (part[~gap] == 1).sum()
