@@ -4,6 +4,8 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from twinframe.core.artifacts import TaskSpec, TwinSet
+from twinframe.core.errors import ConfigError
+from twinframe.tasks.mesh_io import UserTwinMesh
 from twinframe.tasks.models.base import TwinBackend
 
 
@@ -30,6 +32,10 @@ class TwinConfig(BaseModel):
     fill_light: float = Field(0.35, ge=0.0, le=1.0)       # a second light mirrored across the optical axis
     ambient: float = Field(0.3, ge=0.0, le=1.0)
     contact_gap_m: float = Field(0.0005, ge=0.0, le=0.05)  # gap left between the tool's feature and the target
+    # A user's twin mesh (twin.mesh): how its marked feature points become the feature region.
+    max_point_offset_m: float = Field(0.005, gt=0.0)      # a marked point farther from the surface is refused
+    feature_radius_m: float = Field(0.003, gt=0.0)        # faces this near a marked point are the feature's
+    flat_angle_deg: float = Field(10.0, gt=0.0, lt=90.0)  # a plane grows over neighbours within this angle
 
     @field_validator("n_views")
     @classmethod
@@ -48,6 +54,12 @@ class TwinConfig(BaseModel):
         return self
 
 
-def make_twins(spec: TaskSpec, cfg: TwinConfig, backend: TwinBackend) -> TwinSet:
-    """The four twin views for the task."""
-    return backend.make_twins(spec, cfg)
+def make_twins(spec: TaskSpec, cfg: TwinConfig, backend: TwinBackend, user: UserTwinMesh | None = None) -> TwinSet:
+    """The four twin views for the task; of the user's twin mesh in place of the tool's family when given."""
+    if user is None:
+        return backend.make_twins(spec, cfg)
+    if not getattr(backend, "renders_user_mesh", False):
+        raise ConfigError(f"twin.mesh: the {getattr(backend.settings, 'kind', type(backend).__name__)} twin backend "
+                          "draws its own images; a twin mesh is posed and rendered by the procedural backend "
+                          "(backends.twin: procedural), or leave twin.mesh out")
+    return backend.make_twins(spec, cfg, user=user)

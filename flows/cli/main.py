@@ -87,7 +87,7 @@ def cmd_dag(args) -> int:
     for flow in flows:
         print(f"{flow.name} flow")
         for s in flow.stages:
-            ins = ", ".join(s.inputs) or "(config)"
+            ins = ", ".join([*s.inputs, *(f"[{i}]" for i in s.optional_inputs)]) or "(config)"
             outs = ", ".join(f"{n}: {t.__name__}" for n, t in s.outputs.items())
             slot = f" [backend: {s.slot}]" if s.slot else ""
             cache = "" if s.cached else " (never cached)"

@@ -122,7 +122,11 @@ class Run:
             raise PipelineError(f"{stage.name}: its input {missing[0]} was not produced; run the stages "
                                 "before it first (twinframe run CONFIG without --from)")
         return KeyParts(stage.name, stage.code_version(cls), flat_settings(stage_cfg), backend, reads,
-                        {i: self.digests[i] for i in stage.inputs})
+                        {i: self.digests[i] for i in self._input_names(stage)})
+
+    def _input_names(self, stage: Stage) -> tuple[str, ...]:
+        """The stage's inputs, then those of its optional inputs that the config gave."""
+        return stage.inputs + tuple(i for i in stage.optional_inputs if i in self.digests)
 
     def forced(self, stage: Stage) -> bool:
         return self.flow.index(stage.name) >= self.from_i or not stage.cached
@@ -183,7 +187,7 @@ class Run:
         return None
 
     def _compute(self, stage: Stage, parts: KeyParts, key: str) -> dict[str, str]:
-        inputs = {name: self.get(name) for name in stage.inputs}
+        inputs = {name: self.get(name) for name in self._input_names(stage)}
         stage_cfg = getattr(self.cfg.stages, stage.name) if stage.config else None
         backend = self._backend(stage.slot) if stage.slot else None
         try:

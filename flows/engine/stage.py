@@ -16,7 +16,9 @@ class Stage:
     """One node of a flow's DAG.
 
     inputs: names of artifacts it consumes, each `"<stage>.<output>"` or `"input.<name>"` (a file the
-    config names, ingested before the run). outputs: output name -> artifact type. reads: dotted
+    config names, ingested before the run). optional_inputs: `"input.<name>"` files the stage uses when the
+    config gives them (a user's twin mesh); those given join the cache key like inputs, the rest are
+    left out of it. outputs: output name -> artifact type. reads: dotted
     config paths outside `stages.<name>` that change its result (e.g. `task`). The code version is
     computed from what `run` really imports (`code_version.py`); `code` adds modules it loads by name.
     """
@@ -33,6 +35,7 @@ class Stage:
     cached: bool = True
     when: Optional[str] = None     # a config path that must be set for the stage to run (e.g. "arm")
     doc: str = ""
+    optional_inputs: tuple[str, ...] = ()     # last, so that positional Stage(...) calls keep their meaning
 
     def code_version(self, backend: Optional[type] = None) -> str:
         """`version` + the hash of every project module the stage runs: its adapter, config and output

@@ -112,6 +112,27 @@ class RealObject(BaseModel):
         return require_rigid(v)
 
 
+class TwinMesh(BaseModel):
+    """`twin:` of a feature run config: a user's own twin mesh in place of the tool's built-in family.
+
+    The file is read when the run starts and stored as the twin stage's input artifact, so its bytes (not its
+    path) are part of the stage's cache key: editing the file re-runs twin and what follows, moving it does not."""
+
+    model_config = FROZEN
+    mesh: Path                                          # PLY, OBJ, STL, GLB/GLTF or OFF; a GLB scene is concatenated
+    mesh_units: Literal["m", "cm", "mm"] = "m"          # of the mesh file's coordinates (and of feature_points)
+    # Points on the task feature, in the mesh file's coordinates and units: a list of [x, y, z], or a JSON,
+    # YAML, XYZ, NPY or PLY file of them. The faces near them become the feature (tasks/models/offline/user_twin.py).
+    feature_points: Optional[Union[list[tuple[float, float, float]], Path]] = None
+
+    @field_validator("feature_points")
+    @classmethod
+    def _some_points(cls, v):
+        if isinstance(v, list) and not v:
+            raise ValueError("the list is empty: give a few [x, y, z] points on the feature, or leave the field out")
+        return v
+
+
 def arm_config_model():
     """`arm:` of a run config: the arm model file plus how to reach the arm (twinframe.hardware.dispatch)."""
     from twinframe.hardware.dispatch import DispatchConfig

@@ -25,7 +25,7 @@ from twinframe.flows.engine.store import ArtifactStore
 from twinframe.flows.pipelines import slots as backends
 from twinframe.flows.pipelines.capture_input import pick_of, read_capture
 from twinframe.flows.pipelines.common import dispatch_stage, dispatch_summary
-from twinframe.flows.pipelines.config import RealObject, arm_config_model
+from twinframe.flows.pipelines.config import RealObject, TwinMesh, arm_config_model
 from twinframe.flows.pipelines.modellog import with_log
 from twinframe.tasks import detect as detect_mod
 from twinframe.tasks import frame as frame_mod
@@ -51,13 +51,14 @@ INTERPRET = Stage(
 
 
 def _run_twin(inputs, cfg, backend, run_cfg):
-    return with_log(backend, {"twins": twin_mod.make_twins(inputs["interpret.taskspec"], cfg, backend)})
+    twins = twin_mod.make_twins(inputs["interpret.taskspec"], cfg, backend, user=inputs.get("input.twin_mesh"))
+    return with_log(backend, {"twins": twins})
 
 
 TWIN = Stage(
     name="twin", run=_run_twin, outputs={"twins": TwinSet, "modellog": ModelLog},
-    inputs=("interpret.taskspec",), config=twin_mod.TwinConfig, slot="twin",
-    doc="TaskSpec -> four twin images (+ depth, cameras, part ids)")
+    inputs=("interpret.taskspec",), optional_inputs=("input.twin_mesh",), config=twin_mod.TwinConfig, slot="twin",
+    doc="TaskSpec (+ the user's twin mesh) -> four twin images (+ depth, cameras, part ids)")
 
 
 def _run_detect(inputs, cfg, backend, run_cfg):
@@ -169,12 +170,17 @@ def _run_frame_dispatch(inputs, cfg, backend, run_cfg):
 
 
 def _feature_ingest(cfg, store: ArtifactStore) -> dict[str, str]:
-    """The real object's capture, read once per run and stored as a PointCloud artifact."""
+    """The real object's capture and the user's twin mesh, each read once per run and stored as an artifact."""
+    out: dict[str, str] = {}
+    if cfg.twin is not None:
+        from twinframe.tasks.mesh_io import load_twin_mesh
+        user = load_twin_mesh(cfg.twin.mesh, cfg.twin.mesh_units, cfg.twin.feature_points)
+        out["input.twin_mesh"] = store.put_artifact(user, meta={"stage": "input", "output": "twin_mesh"})
     if cfg.real_object is None:
-        return {}
+        return out
     cloud, camera = read_capture(cfg.real_object)
-    return {"input.cloud": store.put_artifact(cloud, meta={"stage": "input", "output": "cloud"}),
-            "input.camera": store.put_artifact(camera, meta={"stage": "input", "output": "camera"})}
+    return out | {"input.cloud": store.put_artifact(cloud, meta={"stage": "input", "output": "cloud"}),
+                  "input.camera": store.put_artifact(camera, meta={"stage": "input", "output": "camera"})}
 
 
 def _feature_summary(cfg, get: Callable[[str], Any]) -> dict:
@@ -197,7 +203,8 @@ FEATURE = FlowDef(
     slots=backends.FEATURE_SLOTS,
     ingest=_feature_ingest,
     summarize=_feature_summary,
-    extra_fields={"real_object": (Optional[RealObject], None), "arm": (Optional[arm_config_model()], None)},
+    extra_fields={"real_object": (Optional[RealObject], None), "twin": (Optional[TwinMesh], None),
+                  "arm": (Optional[arm_config_model()], None)},
     input_hints={"input.cloud": "real_object.point_cloud (a PLY, PCD, XYZ or NPY capture in metres, or set real_object.units: mm) or real_object.depth",
                  "input.camera": "real_object.point_cloud or real_object.depth"},
 )

@@ -46,6 +46,7 @@ def test_a_request_for_a_tool_without_a_twin_is_refused_naming_it_and_the_known_
     msg = str(e.value)
     assert f"'{tool}'" in msg and "the tools it knows: knife, mug" in msg
     assert "configs/knowledge/" in msg and "interpret backend" in msg        # how to proceed
+    assert "`twin.mesh: PATH` with `twin.feature_points`" in msg             # or a twin mesh of one's own
     assert e.value.details["tool"] == tool and e.value.details["known_tools"] == ["knife", "mug"]
     assert isinstance(e.value, PipelineError) and e.value.exit_code == 1
 

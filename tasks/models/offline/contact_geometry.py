@@ -34,6 +34,7 @@ class ContactGeometryDetector:
         min_visible_px: int = Field(40, ge=1)                # fewer visible pixels = hidden
         min_visible_fraction: float = Field(0.2, ge=0.0, le=1.0)   # of the part's unoccluded image area
         box_pad_px: int = Field(2, ge=0)
+        contact_band_m: float = Field(0.001, ge=0.0)         # parts this much farther than the nearest also touch
 
     def __init__(self, settings: "ContactGeometryDetector.Settings | None" = None):
         self.settings = settings or ContactGeometryDetector.Settings()
@@ -53,16 +54,24 @@ class ContactGeometryDetector:
         return Detections(query=spec.detection_query, boxes=boxes, backend=self.settings.kind)
 
     def _contact_part(self, mesh: Mesh, tool_parts: list[int], target_parts: list[int]) -> tuple[int, float]:
+        """The part nearest the target; of parts about as near (within contact_band_m: a face pressed flat on a
+        board and the rim around it), the one with the most surface that near, i.e. the one that touches."""
         target = raycasting_scene(*_part_mesh(mesh, target_parts))
-        best = (tool_parts[0], np.inf)
+        dists: dict[int, tuple[np.ndarray, float]] = {}
         for p in tool_parts:
             pts = _surface_samples(mesh, p, self.settings.sample_spacing_m)
             if len(pts) == 0:
                 continue
-            d = float(target.compute_distance(o3d.core.Tensor(pts.astype(np.float32))).numpy().min())
-            if d < best[1]:
-                best = (p, d)
-        return best
+            v, f = _part_mesh(mesh, [p])
+            area = float(trimesh.Trimesh(v, f, process=False).area)
+            dists[p] = (target.compute_distance(o3d.core.Tensor(pts.astype(np.float32))).numpy(), area)
+        if not dists:
+            return tool_parts[0], np.inf
+        nearest = min(float(d.min()) for d, _ in dists.values())
+        band = nearest + self.settings.contact_band_m
+        touching = {p: area * float(np.mean(d <= band)) for p, (d, area) in dists.items() if d.min() <= band}
+        part = max(touching, key=lambda p: (touching[p], -p))
+        return part, float(dists[part][0].min())
 
     def _box(self, i: int, view: TwinView, part: int, part_scene, why: str) -> ViewBox:
         s = self.settings

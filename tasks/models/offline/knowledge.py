@@ -229,7 +229,9 @@ class KnowledgeInterpreter:
             raise RefusalError(
                 f"interpret: \"{request}\" calls for a tool the knowledge base has no twin of ({odd!r}); the "
                 f"closest task, {t.id}, is done with a {tool}, and a {tool}'s frame is wrong on anything else; "
-                f"the tools it knows: {known}; to proceed, {how}",
+                f"the tools it knows: {known}; to proceed, {how}; a task for a tool without a built-in twin family "
+                f"takes your own mesh of one as its twin: `twin.mesh: PATH` with `twin.feature_points` on the "
+                f"feature (README, \"Your own twin mesh\")",
                 {"reason": "unknown_tool", "tool": odd, "known_tools": self.kb.tools, "closest_task": t.id})
         runner_up = next((m for m in ranked[1:] if _differs(m.task, top.task)), None)
         if runner_up and top.score - runner_up.score < self.settings.min_margin:

@@ -17,7 +17,9 @@ from twinframe.core.artifacts import Camera, Mesh, TaskSpec, TwinScene, TwinSet,
 from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import look_rotation
 from twinframe.core.lazy import lazy_import
-from twinframe.tasks.models.offline.procedural_scenes import RELATIONS, Relation
+from twinframe.tasks.mesh_io import UserTwinMesh
+from twinframe.tasks.models.offline.procedural_scenes import RELATIONS, Relation, contact_relation, fitted_target_scale
+from twinframe.tasks.models.offline.user_twin import RegionSettings, user_tool
 from twinframe.tasks.shapes.catalog import PartedMesh, make_object, sample_params
 
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
@@ -46,6 +48,9 @@ PART_COLOURS: dict[str, tuple[float, float, float]] = {
     "pan_floor": (0.22, 0.22, 0.24), "pan_wall": (0.62, 0.30, 0.18), "pan_handle": (0.10, 0.10, 0.10),
     "egg_white": (0.96, 0.94, 0.86), "egg_yolk": (0.98, 0.72, 0.10),
     "plate_foot": (0.70, 0.72, 0.74), "plate_well": (0.30, 0.55, 0.40), "plate_rim": (0.35, 0.45, 0.56),
+    "jaw": (0.55, 0.57, 0.60), "pivot": (0.40, 0.41, 0.44), "nut": (0.85, 0.52, 0.10), "bolt": (0.22, 0.22, 0.25),
+    "wire": (0.80, 0.45, 0.20),
+    "user_body": (0.62, 0.55, 0.48), "user_feature": (0.86, 0.62, 0.22),   # a user's twin mesh: body, feature
 }
 # Per tool, colours that differ from the shared table above (a red screwdriver handle, a yellow drill).
 TOOL_COLOURS: dict[str, dict[str, tuple[float, float, float]]] = {
@@ -55,12 +60,18 @@ TOOL_COLOURS: dict[str, dict[str, tuple[float, float, float]]] = {
     "spatula": {"handle": (0.15, 0.15, 0.15), "neck": (0.15, 0.15, 0.15), "blade": (0.70, 0.72, 0.75)},
     "salt_shaker": {"body": (0.55, 0.75, 0.85)},
     "power_drill": {"body": (0.95, 0.75, 0.10)},
+    "wrench": {"handle": (0.30, 0.32, 0.36), "head": (0.80, 0.82, 0.85)},
+    "pliers": {"grip": (0.80, 0.15, 0.12)},
 }
 _VIEW_OFFSETS = np.array([-0.5, -1 / 6, 1 / 6, 0.5])     # times azimuth_spread_deg
 
 
 class ProceduralTwin:
-    """Twin backend `procedural`: the task's tool and target built from twinframe.tasks.shapes.catalog, rendered from four views."""
+    """Twin backend `procedural`: the task's tool and target built from twinframe.tasks.shapes.catalog, rendered from four views.
+
+    With a user's twin mesh (`twin.mesh`), that mesh stands in for the tool's family, posed by its marked feature."""
+
+    renders_user_mesh = True
 
     class Settings(BaseModel):
         model_config = ConfigDict(frozen=True, extra="forbid")
@@ -71,13 +82,21 @@ class ProceduralTwin:
     def __init__(self, settings: "ProceduralTwin.Settings | None" = None):
         self.settings = settings or ProceduralTwin.Settings()
 
-    def make_twins(self, spec: TaskSpec, cfg) -> TwinSet:
-        """Build, pose and render the twin scene of `spec` (cfg: twinframe.tasks.twin.TwinConfig)."""
-        rel = _relation(spec)
+    def make_twins(self, spec: TaskSpec, cfg, user: UserTwinMesh | None = None) -> TwinSet:
+        """Build, pose and render the twin scene of `spec` (cfg: twinframe.tasks.twin.TwinConfig); the tool is
+        `user`'s mesh as it is (no variation) when given, else a variant of its family for cfg.seed."""
+        rel = _relation(spec, user is not None)
         rng = np.random.default_rng(cfg.seed)
-        tool = make_object(spec.tool, sample_params(spec.tool, rng, cfg.scale_range, cfg.variation))
-        target = make_object(spec.target, sample_params(spec.target, rng, (1.0, 1.0),
-                                                        cfg.variation * cfg.target_variation_frac))
+        if user is None:
+            tool = make_object(spec.tool, sample_params(spec.tool, rng, cfg.scale_range, cfg.variation))
+        else:
+            region = RegionSettings(cfg.max_point_offset_m, cfg.feature_radius_m, cfg.flat_angle_deg)
+            tool = user_tool(user, spec.tool, spec.feature_key, spec.feature_type, spec.feature, region)
+        params = sample_params(spec.target, rng, (1.0, 1.0), cfg.variation * cfg.target_variation_frac)
+        target = make_object(spec.target, params)
+        if rel.fit_target:
+            target = make_object(spec.target, {**params, "scale": params["scale"] * fitted_target_scale(
+                tool, target, spec.feature_key)})
         target2scene, feature2scene = rel.place(tool, target, cfg.contact_gap_m)
         feature = tool.features[spec.feature_key]
         tool2scene = feature2scene @ np.linalg.inv(feature.feature2object)
@@ -91,7 +110,8 @@ class ProceduralTwin:
         views = tuple(renderer.render(cam) for cam in cameras)
         scene = TwinScene(tool=spec.tool, target=spec.target, part_names=names, tool_parts=list(range(n_tool)),
                           target_parts=list(range(n_tool, len(names))), feature_part=int(feature.part),
-                          tool2scene=tool2scene.tolist(), seed=cfg.seed, backend="procedural")
+                          tool2scene=tool2scene.tolist(), seed=cfg.seed,
+                          backend="procedural" if user is None else f"procedural, twin.mesh {user.source}")
         return TwinSet(views, scene, mesh)
 
 
@@ -214,16 +234,19 @@ def _borders(part_id: np.ndarray) -> np.ndarray:
     return b
 
 
-def _relation(spec: TaskSpec) -> Relation:
+def _relation(spec: TaskSpec, user_mesh: bool = False) -> Relation:
     key = (spec.tool, spec.target, spec.feature_key)
     if key in RELATIONS:
         return RELATIONS[key]
+    if user_mesh:                  # a user's twin of a tool no relation is written for: feature on the target
+        return contact_relation(*key)
     known = [" / ".join(k) for k in RELATIONS]
     close = difflib.get_close_matches(" / ".join(key), known, n=1)
     hint = f" Did you mean {close[0]!r}?" if close else ""
     raise ConfigError(f"twin (procedural): no scene for tool / target / feature {' / '.join(key)!r}.{hint} "
                       f"The procedural twin knows: {', '.join(known)}. "
-                      "Use a text-to-image twin backend for other tasks.")
+                      "Use a text-to-image twin backend for other tasks, or give a twin mesh of the tool "
+                      "(twin.mesh with twin.feature_points): it is posed with its feature on the target.")
 
 
 def _combine(tool: PartedMesh, target: PartedMesh, medium: list) -> tuple[Mesh, dict[int, str]]:

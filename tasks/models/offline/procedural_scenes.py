@@ -38,6 +38,7 @@ class Relation:
     view_fraction: float          # radius shown around the look-at point, as a fraction of the tool's size
     look_bias: float              # look-at point from the feature origin (0) towards the tool's centre (1)
     medium: Optional[Medium] = None   # the stream or grains that link tool and target, part of the target side
+    fit_target: bool = False      # shrink the target to about half the feature's width, so the feature stays in view
 
 
 def _anchor(target: PartedMesh, key: str, target2scene: np.ndarray) -> np.ndarray:
@@ -54,7 +55,7 @@ def _mug_table(tool, target, gap):
     t2s = np.eye(4)
     a = _anchor(target, "top", t2s)
     tw = 0.5 * np.ptp(target.vertices[:, 1])
-    R = 0.5 * np.ptp(tool.vertices[tool.part == tool.part_id("base")][:, 0])
+    R = 0.5 * tool.features["bottom"].extent_m                     # the base's radius, whatever made the mug
     origin = a[:3, 3] + np.array([0.0, -(tw - 1.6 * R), gap])      # near the front edge (-Y) of the table
     return t2s, frame(origin, -a[:3, 2], (np.cos(np.radians(30)), np.sin(np.radians(30)), 0))
 
@@ -203,6 +204,51 @@ def _salt_onto_plate(tool_s, target_s, feature2scene):
     return grains
 
 
+def _wrench_nut(tool, target, gap):
+    """The open end round the nut, the wrench's face level with the nut's top, the handle towards -X."""
+    t2s = np.eye(4)
+    a = _anchor(target, "top", t2s)
+    opening2scene = frame(a[:3, 3], a[:3, 2], (1, 0, 0))
+    opening2tool = tool.features["jaw_opening"].feature2object
+    return t2s, opening2scene @ np.linalg.inv(opening2tool) @ tool.features["head_face"].feature2object
+
+
+def _pliers_wire(tool, target, gap):
+    """The closed jaws' tips against the wire's side, the pliers level and pointing at it (+X)."""
+    t2s = np.eye(4)
+    a = _anchor(target, "grip", t2s)
+    return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (0, 1, 0))
+
+
+def _feature_on_target(tool, target, gap):
+    """The tool's feature pressed down on the target's upward face (its anchor that faces up most, else the top of
+    its box), the body rising away from it: how a tool meets the thing it works on, as the hammer meets the nail."""
+    t2s = np.eye(4)
+    up = [f.feature2object for f in target.features.values() if f.feature2object[2, 2] > 0.5]
+    if up:
+        a = max(up, key=lambda T: T[2, 2])
+        origin, z = a[:3, 3], a[:3, 2]
+    else:
+        lo, hi = target.vertices.min(0), target.vertices.max(0)
+        origin, z = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), hi[2]]), np.array([0.0, 0.0, 1.0])
+    return t2s, frame(origin + gap * z, -z, (1, 0, 0))
+
+
+def contact_relation(tool: str, target: str, feature_key: str) -> Relation:
+    """The relation of a task none is written for (a user's twin mesh of a tool without a family): the feature on
+    the target's upward face, the target no wider than about half the feature (a board under a mallet's face would
+    hide it), seen from below the feature's plane as the hammer's face is seen on the nail."""
+    return Relation(tool, target, feature_key, _feature_on_target, -40.0, -90.0, 0.32, 0.35, fit_target=True)
+
+
+def fitted_target_scale(tool, target, feature_key: str) -> float:
+    """The factor that makes the target about half as wide as the tool's feature (a tip: a tenth of the tool)."""
+    f = tool.features[feature_key]
+    width = max(f.extent_m, 0.1 * float(np.linalg.norm(np.ptp(tool.vertices, axis=0))))
+    across = float(np.max(np.ptp(target.vertices[:, :2], axis=0)))
+    return min(1.0, 0.5 * width / across)
+
+
 RELATIONS: dict[tuple[str, str, str], Relation] = {
     (r.tool, r.target, r.feature_key): r for r in (
         Relation("hammer", "nail", "striking_face", _hammer_nail, -40.0, -90.0, 0.32, 0.35),
@@ -225,5 +271,7 @@ RELATIONS: dict[tuple[str, str, str], Relation] = {
         Relation("ladle", "bowl", "scoop", _scoop_in_bowl(10.0), 55.0, 0.0, 0.5, 0.2),
         Relation("frying_pan", "egg", "cooking_surface", _on_food, 50.0, -90.0, 0.6, 0.2),
         Relation("plate", "egg", "serving_surface", _on_food, 50.0, -90.0, 0.7, 0.2),
+        Relation("wrench", "nut", "head_face", _wrench_nut, 45.0, -90.0, 0.4, 0.25),
+        Relation("pliers", "wire", "jaw_tips", _pliers_wire, 25.0, -90.0, 0.35, 0.3),
     )
 }
