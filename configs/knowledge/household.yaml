@@ -188,7 +188,9 @@ synonyms:
   ladle: [ladle]
   frying_pan: [frying pan, pan, skillet, frypan, wok]
   plate: [plate, dinner plate, side plate, platter]
-  egg: [egg, eggs, fried egg, omelette, pancake, steak, bacon, toast, sandwich, sausage, cake, salad]
+  # not "sandwich": a request about making one ("make me a sandwich") names no task, and as the knowledge
+  # base grows the food word alone came to match the spatula's task
+  egg: [egg, eggs, fried egg, omelette, pancake, steak, bacon, toast, sausage, cake, salad]
   scooping: [scoop, spoon, stir, get some, take some, dish out]
   ladling: [ladle, serve, scoop, dish out]
   frying: [fry, cook, sear, saute, heat]

@@ -12,6 +12,13 @@ import numpy as np
 
 from twinframe.core.errors import ConfigError
 from twinframe.core.lazy import lazy_import
+from twinframe.tasks.shapes.hand_tools import (
+    HAND_TARGET_BUILDERS,
+    HAND_TARGET_PARAMS,
+    HAND_TOOL_BUILDERS,
+    HAND_TOOL_PARAMS,
+    HAND_TOOL_SPREAD,
+)
 from twinframe.tasks.shapes.household import HOUSEHOLD_BUILDERS, HOUSEHOLD_PARAMS, HOUSEHOLD_SPREAD
 from twinframe.tasks.shapes.prims import Parts
 from twinframe.tasks.shapes.targets import TARGET_BUILDERS, TARGET_PARAMS
@@ -20,8 +27,9 @@ from twinframe.tasks.shapes.tools import TOOL_BUILDERS, TOOL_PARAMS
 trimesh = lazy_import("trimesh")    # loaded on first use
 
 TOOL_CATEGORIES = ("hammer", "mug", "screwdriver", "knife", "spatula", "salt_shaker", "power_drill",
-                   "bowl", "cup", "glass", "pitcher", "spoon", "ladle", "frying_pan", "plate")
-TARGET_CATEGORIES = ("nail", "table", "bottle", "bowl", "screw", "bread", "pancake", "plate", "wood_board", "egg")
+                   "bowl", "cup", "glass", "pitcher", "spoon", "ladle", "frying_pan", "plate", "wrench", "pliers")
+TARGET_CATEGORIES = ("nail", "table", "bottle", "bowl", "screw", "bread", "pancake", "plate", "wood_board", "egg",
+                     "nut", "wire")
 
 # How much each parameter varies relative to the others (1 = the `variation` amount itself).
 _SPREAD: dict[str, dict[str, float]] = {
@@ -33,9 +41,11 @@ _SPREAD: dict[str, dict[str, float]] = {
     "salt_shaker": dict(radius=1.0, body_height=1.5, cap_height=1.0, waist_frac=0.5),
     "power_drill": dict(body_length=1.0, chuck_length=1.2, grip_length=0.8, battery_length=0.8, grip_angle_deg=2.0),
     **HOUSEHOLD_SPREAD,
+    **HAND_TOOL_SPREAD,
 }
-_ALL_PARAMS = {**TOOL_PARAMS, **TARGET_PARAMS, **HOUSEHOLD_PARAMS}     # a bowl or plate is a tool and a target
-_BUILDERS = {**TOOL_BUILDERS, **TARGET_BUILDERS, **HOUSEHOLD_BUILDERS}
+_ALL_PARAMS = {**TOOL_PARAMS, **TARGET_PARAMS, **HOUSEHOLD_PARAMS,      # a bowl or plate is a tool and a target
+               **HAND_TOOL_PARAMS, **HAND_TARGET_PARAMS}
+_BUILDERS = {**TOOL_BUILDERS, **TARGET_BUILDERS, **HOUSEHOLD_BUILDERS, **HAND_TOOL_BUILDERS, **HAND_TARGET_BUILDERS}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,73 @@
+"""The gripping hand tools (wrench, pliers): each knowledge-base task has a procedural scene, a demo config and a
+truth frame by the conventions of docs/design.md, and the whole flow finds that frame on its demo capture."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from twinframe.flows import api
+from twinframe.flows.engine.store import ArtifactStore
+from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
+from twinframe.tasks.shapes.catalog import make_object, sample_params
+
+REPO = Path(__file__).resolve().parents[2]
+HAND_TOOLS = yaml.safe_load((REPO / "configs" / "knowledge" / "hand_tools.yaml").read_text())["tasks"]
+
+
+@pytest.mark.parametrize("task", HAND_TOOLS, ids=lambda t: t["id"])
+def test_each_hand_tool_task_has_a_scene_a_demo_config_and_a_truth_frame(task):
+    assert (task["tool"], task["target"], task["feature_key"]) in RELATIONS
+    config = yaml.safe_load((REPO / "configs" / "tasks" / f"{task['id']}.yaml").read_text())
+    assert config["flow"] == "feature" and config["task"]
+    truth = json.loads((REPO / "configs" / "data" / f"{task['id']}_truth.json").read_text())
+    assert truth["category"] == task["tool"] and truth["feature"] == task["feature_key"]
+    assert truth["truth_frame"]["feature_type"] == task["feature_type"]
+
+
+@pytest.mark.parametrize("task", HAND_TOOLS, ids=lambda t: t["id"])
+def test_the_whole_flow_finds_the_demo_captures_frame(task, tmp_path):
+    res = api.execute(api.load(REPO / "configs" / "tasks" / f"{task['id']}.yaml"),
+                      store=ArtifactStore(tmp_path / "store"), use_prefect=False)
+    assert res.error is None, res.error
+    assert res.summary["task"]["task_id"] == task["id"]
+    truth = json.loads((REPO / "configs" / "data" / f"{task['id']}_truth.json").read_text())["truth_frame"]
+    f = res.summary["frame"]
+    assert np.linalg.norm(np.subtract(f["origin"], truth["origin"])) <= max(0.005, 0.1 * truth.get("extent_m", 0))
+    assert np.degrees(np.arccos(np.clip(np.dot(f["z_axis"], truth["z_axis"]), -1, 1))) <= 10.0
+
+
+def test_the_wrench_face_is_flat_on_top_and_centred_near_the_opening_for_any_variant():
+    rng = np.random.default_rng(3)
+    for _ in range(4):
+        w = make_object("wrench", sample_params("wrench", rng, (0.8, 1.25), 0.2))
+        face, opening = w.features["head_face"].feature2object, w.features["jaw_opening"].feature2object
+        assert np.allclose(face[:3, 2], [0, 0, 1]) and np.isclose(face[2, 3], w.vertices[:, 2].max())
+        head = w.vertices[w.part == w.part_id("head")]
+        assert head[:, 0].min() < face[0, 3] < head[:, 0].max()
+        assert np.linalg.norm(face[:3, 3] - opening[:3, 3]) < 0.5 * w.features["jaw_opening"].extent_m
+        assert w.vertices[w.part == w.part_id("handle")][:, 2].max() < face[2, 3]   # the beam is thinner
+
+
+def test_the_pliers_tip_is_their_front_most_point_on_their_axis():
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        p = make_object("pliers", sample_params("pliers", rng, (0.8, 1.25), 0.2))
+        tip = p.features["jaw_tips"].feature2object
+        assert np.allclose(tip[:3, 2], [1, 0, 0]) and np.isclose(tip[0, 3], p.vertices[:, 0].max())
+        assert abs(tip[1, 3]) < 1e-9 and abs(tip[2, 3]) < 1e-9
+
+
+@pytest.mark.parametrize("request_text, task_id", [
+    ("tighten the nut with a wrench", "wrench_tighten"),
+    ("loosen that bolt with my spanner", "wrench_tighten"),
+    ("grip the wire with pliers", "pliers_grip"),
+    ("bend this cable using the pliers", "pliers_grip"),
+])
+def test_paraphrases_reach_the_hand_tool_tasks(request_text, task_id):
+    from twinframe.tasks.models.offline.knowledge import KnowledgeInterpreter
+    spec = KnowledgeInterpreter(KnowledgeInterpreter.Settings()).interpret(request_text)
+    assert spec.task_id == task_id
