@@ -46,8 +46,7 @@ def test_the_wrench_face_is_flat_on_top_and_centred_near_the_opening_for_any_var
         w = make_object("wrench", sample_params("wrench", rng, (0.8, 1.25), 0.2))
         face, opening = w.features["head_face"].feature2object, w.features["jaw_opening"].feature2object
         assert np.allclose(face[:3, 2], [0, 0, 1]) and np.isclose(face[2, 3], w.vertices[:, 2].max())
-        head = w.vertices[w.part == w.part_id("head")]
-        assert head[:, 0].min() < face[0, 3] < head[:, 0].max()
+        assert np.allclose(opening[:3, :3], face[:3, :3]) and np.isclose(opening[2, 3], face[2, 3])
         assert np.linalg.norm(face[:3, 3] - opening[:3, 3]) < 0.5 * w.features["jaw_opening"].extent_m
         assert w.vertices[w.part == w.part_id("handle")][:, 2].max() < face[2, 3]   # the beam is thinner
 

@@ -16,8 +16,12 @@ TOOL_FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "scr
                  "knife": ["cutting_edge"], "spatula": ["blade"], "salt_shaker": ["dispensing_top"],
                  "power_drill": ["chuck_tip"], "bowl": ["bottom", "opening"], "cup": ["bottom", "opening"],
                  "glass": ["bottom", "opening"], "pitcher": ["spout"], "spoon": ["scoop"], "ladle": ["scoop"],
-                 "frying_pan": ["cooking_surface"], "plate": ["serving_surface", "top"]}
-AIR_ORIGINS = {"opening", "scoop"}   # feature origins that sit in the air by convention (rim circle centre)
+                 "frying_pan": ["cooking_surface"], "plate": ["serving_surface", "top"],
+                 "wrench": ["head_face", "jaw_opening"], "pliers": ["jaw_tips"]}
+# feature origins that sit in the air by convention: a rim circle's centre, a wrench's opening (its head disc's
+# centre) and the centre of area of the head's face round it, which falls in the opening too
+AIR_ORIGINS = {"opening", "scoop", "jaw_opening", "head_face"}
+CIRCLE_CENTRES = {"opening", "scoop", "jaw_opening"}
 
 
 def _part_scene(mesh, part):
@@ -39,6 +43,15 @@ def _all_scene(mesh):
     return scene
 
 
+def _circle_centre(uv):
+    """The centre of the circle through the outermost of (K, 2) points (those within 2% of the farthest from their
+    mean), by a least-squares (Kasa) fit: a rim's ring, or a wrench head's disc round its slot."""
+    r = np.linalg.norm(uv - uv.mean(0), axis=1)
+    rim = uv[r >= 0.98 * r.max()] if (r >= 0.98 * r.max()).sum() >= 8 else uv
+    A = np.column_stack([2 * rim, np.ones(len(rim))])
+    return np.linalg.lstsq(A, (rim ** 2).sum(1), rcond=None)[0][:2]
+
+
 def _occupied(scene, pts):
     return scene.compute_occupancy(o3d.core.Tensor(np.asarray(pts, np.float32))).numpy() > 0.5
 
@@ -56,7 +69,8 @@ def test_tool_features_are_labelled_right_handed_and_on_their_part(category):
             local = (mesh.vertices[mesh.part == f.part] - origin) @ R
             ring = local[np.abs(local[:, 2]) < 1e-6]
             assert len(ring) >= 16, "the rim plane passes through the rim part"
-            assert np.linalg.norm(ring[:, :2].mean(0)) < 1e-3, "origin at the rim circle centre"
+            if key in CIRCLE_CENTRES:
+                assert np.linalg.norm(_circle_centre(ring[:, :2])) < 1e-3, "origin at the rim circle centre"
             assert not _occupied(_all_scene(mesh), [origin + 0.01 * z])[0]
             continue
         d = _part_scene(mesh, f.part).compute_distance(o3d.core.Tensor(origin[None].astype(np.float32))).numpy()[0]
