@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import ClassVar, Sequence
 
 import numpy as np
+import yaml
 
 from twinframe.core import codec
 from twinframe.core.artifacts import Artifact, Mesh, register_type
@@ -119,7 +120,6 @@ def _read_points_file(path: pathlib.Path):
             data = json.loads(path.read_text())
             return data.get("feature_points", data) if isinstance(data, dict) else data
         if suffix in (".yaml", ".yml"):
-            import yaml
             data = yaml.safe_load(path.read_text())
             return data.get("feature_points", data) if isinstance(data, dict) else data
         if suffix == ".npy":
@@ -128,7 +128,7 @@ def _read_points_file(path: pathlib.Path):
             vert, _ = codec.ply_load(path.read_bytes())
             return np.stack([vert["x"], vert["y"], vert["z"]], axis=1)
         return np.loadtxt(path, ndmin=2)[:, :3]
-    except (OSError, ValueError, KeyError, IndexError) as exc:
+    except (OSError, ValueError, KeyError, IndexError, yaml.YAMLError) as exc:
         raise ConfigError(f"twin.feature_points: could not read {path.name!r}: {exc}; expected [x, y, z] points "
                           "(one per line for XYZ text)") from None
 

@@ -112,6 +112,9 @@ def test_feature_points_from_a_file(tmp_path):
     (tmp_path / "face.xyz").write_text("0.056 0.0 0.3\n0.056 0.008 0.3\n")
     for name in ("face.json", "face.xyz"):
         assert load_twin_mesh(mesh_path, "m", tmp_path / name).feature_points.shape == (2, 3)
+    (tmp_path / "broken.yaml").write_text("feature_points: [[0.056, 0.0\n")
+    with pytest.raises(ConfigError, match=r"twin.feature_points: could not read 'broken.yaml'"):
+        load_twin_mesh(mesh_path, "m", tmp_path / "broken.yaml")
 
 
 def test_a_missing_file_names_twin_mesh(tmp_path):
