@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from twinframe.core.artifacts import FeatureFrame, TwinFeature
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
+from twinframe.tasks.frame_rim import refit_hollow, refit_rim
 
 FEATURE_TYPES = ("plane", "edge", "vertex")
 
@@ -36,6 +37,7 @@ class FrameConfig(BaseModel):
     edge_step_m: float = Field(0.004, gt=0.0)             # edge: the profile stepping back this much ends the edge
     vertex_radius_m: float = Field(0.005, gt=0.0)         # vertex: real points this close to the prior's axis count
     vertex_window_m: float = Field(0.06, gt=0.0)          # vertex: ... and this far along it either way
+    rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
     refit: bool = True                                    # False: report the registration's prior frame
 
 
@@ -65,10 +67,21 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)[labels]
     fit_quality = float(np.clip(reg.fitness, 0.0, 1.0))
     extent = float(reg.feature_extent_m)
-    if not cfg.refit or (feature_type == "plane" and len(pts) < cfg.min_points):
+    ring = float(getattr(reg, "feature_ring_m", 0.0))
+    rim = None
+    if cfg.refit and cfg.rim_refit and feature_type == "plane":
+        if ring > 0:
+            rim = refit_rim(every, prior, ring, cfg.max_refit_deg)
+        elif float(getattr(reg, "feature_hollow_m", 0.0)) > 0:
+            rim = refit_hollow(pts, prior, 2.0 * cfg.max_refit_deg)   # a rim all round holds a larger tilt
+    if rim is None and (not cfg.refit or (feature_type == "plane" and len(pts) < cfg.min_points)):
         support = min(1.0, len(pts) / max(cfg.min_points, 1))
         return _frame(prior, feature_type, 0.5 * fit_quality * support, len(pts), 0.0, extent)
-    if feature_type == "plane":
+    if rim is not None:                  # an opening or a hollow: the rim's centre, whatever the labels covered
+        T = frame_from_axes(rim.origin, rim.z, prior[:3, 0], z_is_unit=True)
+        residual, n_used, extent = rim.residual_m, len(rim.points), 2.0 * rim.radius_m
+        agree = 1.0 if rim.arc_share >= 0.5 else 0.8           # half a circle or more fixes its centre well
+    elif feature_type == "plane":
         every_nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)
         T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, getattr(reg, "patch_seen_share", (1.0, 1.0)), cfg,
                                                         every, every_nrm)

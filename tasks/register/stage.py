@@ -19,6 +19,7 @@ from twinframe.core import codec
 from twinframe.core.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, register_type
 from twinframe.core.errors import PipelineError
 from twinframe.core.geometry import frame_from_axes
+from twinframe.tasks.frame_rim import hollow_depth, ring_radius
 from twinframe.tasks.register.affine import similar
 from twinframe.tasks.register.align import Side, agreement, camera_weights, query
 from twinframe.tasks.register.default import align_default, local_radius
@@ -68,6 +69,8 @@ class Registration(Artifact):
     feature_size_xy_m: tuple[float, float] = (0.0, 0.0)    # the twin's feature patch along the prior's x and y, scaled
     patch_seen_share: tuple[float, float] = (1.0, 1.0)     # share of those spans the sensor sees under the pose
     tip_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)   # vertex: origin minus the seen tip's centroid
+    feature_ring_m: float = 0.0         # plane: the radius of the twin's feature when it is a round ring (a rim), scaled
+    feature_hollow_m: float = 0.0       # plane: how deep the twin's feature lies below its rim's plane (a scoop), scaled
 
     def parts(self) -> dict[str, bytes]:
         meta = {"schema": self.schema_version, "method": self.method, "fitness": _round(self.fitness),
@@ -76,6 +79,7 @@ class Registration(Artifact):
                 "feature_size_xy_m": [_round(v) for v in self.feature_size_xy_m],
                 "patch_seen_share": [_round(v) for v in self.patch_seen_share],
                 "tip_offset_m": [_round(v) for v in self.tip_offset_m],
+                "feature_ring_m": _round(self.feature_ring_m), "feature_hollow_m": _round(self.feature_hollow_m),
                 "transforms": {k: _round(np.asarray(v, np.float64)).tolist() for k, v in sorted(self.transforms.items())},
                 "diagnostics": [_jsonable(d) for d in self.diagnostics]}
         return {"registration.json": codec.json_bytes(meta), "labelled_cloud.ply": self.labelled_cloud.ply()}
@@ -87,7 +91,8 @@ class Registration(Artifact):
                    meta["inlier_rmse_m"], PointCloud.from_ply(parts["labelled_cloud.ply"]), meta["feature_type"],
                    meta["feature_extent_m"], meta["method"], tuple(meta["diagnostics"]),
                    tuple(meta.get("feature_size_xy_m", (0.0, 0.0))), tuple(meta.get("patch_seen_share", (1.0, 1.0))),
-                   tuple(meta.get("tip_offset_m", (0.0, 0.0, 0.0))))
+                   tuple(meta.get("tip_offset_m", (0.0, 0.0, 0.0))), float(meta.get("feature_ring_m", 0.0)),
+                   float(meta.get("feature_hollow_m", 0.0)))
 
 
 register_type(Registration)
@@ -115,6 +120,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
                  "outliers_removed": prepared.n_outliers, "working_points": int(len(prepared.points))})
     tw = sample_twin(twin, cfg.voxel_size_m, cfg.seed)
     feature2twin, extent_twin, region = complete_feature(twin, tw)
+    ring_twin = ring_radius(region, feature2twin, tw.points) if twin.feature_type == "plane" else 0.0
+    hollow_twin = hollow_depth(region, feature2twin) if twin.feature_type == "plane" else 0.0
     tw = with_feature_region(tw, region, max(1.5 * cfg.voxel_size_m, 0.08 * extent_twin))
     diag.append({"step": "prepare_twin", "hull_points": int(len(tw.points)), "feature_points": int(tw.label.sum()),
                  "twin_size_m": tw.size_m})
@@ -155,7 +162,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     local_scale = float(np.cbrt(abs(np.linalg.det(T_local[:3, :3]))))
     return Registration(transforms, fitness, rmse, PointCloud(out_pts, out_nrm, None, labels.astype(np.int32)),
                         twin.feature_type, float(extent_twin * local_scale), cfg.method, tuple(diag), size_xy,
-                        seen_share, tuple(float(v) for v in tip_offset))
+                        seen_share, tuple(float(v) for v in tip_offset), float(ring_twin * local_scale),
+                        float(hollow_twin * local_scale))
 
 
 def _tip_offset(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray, prior: np.ndarray,

@@ -62,6 +62,9 @@ def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tup
         o = L.mean(0) - centre
     o = o / np.linalg.norm(o)
     if twin.feature_type == "plane":
+        dish = _dish(L, o)
+        if dish is not None:                    # a hollow (a scoop): the plane of its rim, not of its floor
+            return dish
         near = cKDTree(L).query(S, distance_upper_bound=0.003)[0] < np.inf      # the flat face beside the labels
         return _plane(np.concatenate([L, S[near]]), np.concatenate([L_n, S_n[near]]), S, S_n, o, spacing, size,
                       (v, f, area, face_n))
@@ -100,6 +103,42 @@ def _plane(L, L_n, S, S_n, o, spacing, size, mesh):
     d = (face - fc) @ z
     origin = fc + x * 0.5 * (u.max() + u.min()) + y * 0.5 * (w.max() + w.min()) + z * float(np.percentile(d, 97))
     return frame_from_axes(origin, z, x, z_is_unit=True), float(max(np.ptp(u), np.ptp(w))), face
+
+
+def _dish(L, o, n_sectors: int = 36):
+    """feature2twin (4, 4), size and rim points of a labelled hollow (K, 3) that opens toward o: its points
+    curve up from a floor to a rim all round (a scoop), unlike a flat face, a ring (no floor) or a dome.
+    The frame is the rim's plane: origin at the middle of the rim, z out of the concave side. None when
+    the labels are no such hollow."""
+    c = L.mean(0)
+    n = _smallest_axis(L, o)
+    e1 = orthogonal_unit(np.linalg.eigh(np.cov((L - c).T))[1][:, 2], n)
+    e2 = np.cross(n, e1)
+    rel = L - c
+    d, u, v = rel @ n, rel @ e1, rel @ e2
+    half_u, half_v = (0.5 * float(np.subtract(*np.percentile(a, [98, 2]))) for a in (u, v))
+    if min(half_u, half_v) <= 0 or np.ptp(d) < 0.12 * np.sqrt(half_u * half_v) * 2:
+        return None                                               # flat: a face, not a hollow
+    mu, mv = 0.5 * (u.max() + u.min()), 0.5 * (v.max() + v.min())
+    rad = np.hypot((u - mu) / half_u, (v - mv) / half_v)          # 0 in the middle, 1 at the border
+    middle, border = rad < 0.35, rad > 0.75
+    if middle.sum() < 5 or border.sum() < 5 or np.median(d[border]) - np.median(d[middle]) < 0.5 * np.ptp(d):
+        return None                                               # no floor (a ring), or bulging toward o
+    sector = np.floor((np.arctan2(v - mv, u - mu) + np.pi) / (2 * np.pi) * n_sectors).astype(np.int64) % n_sectors
+    rim_idx = []
+    for k in np.unique(sector[border]):
+        ins = np.flatnonzero(border & (sector == k))
+        rim_idx.extend(ins[d[ins] > d[ins].max() - 0.001])        # the sector's highest points: the rim there
+    rim = L[np.asarray(rim_idx, np.int64)]
+    if len(np.unique(sector[rim_idx])) < 0.75 * n_sectors:
+        return None
+    z = _smallest_axis(rim, n)
+    x = orthogonal_unit(e1, z)
+    y = np.cross(z, x)
+    rc = rim.mean(0)
+    ru, rv = (rim - rc) @ x, (rim - rc) @ y
+    origin = rc + x * 0.5 * (ru.max() + ru.min()) + y * 0.5 * (rv.max() + rv.min())
+    return frame_from_axes(origin, z, x, z_is_unit=True), float(np.sqrt(np.ptp(ru) * np.ptp(rv))), L
 
 
 def _edge(L, S, o, centre, spacing, size):

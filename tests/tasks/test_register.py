@@ -190,13 +190,13 @@ def test_real_hammer_scan_against_the_procedural_twin():
     assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 6.0
 
 
-# The twin-frame completion does not yet place a scoop's rim plane (in the air above a concave bowl)
-# or a spout's lip: the register stage then carries the twin's frame from the labels alone.
-_NOT_YET = {"scoop", "spout"}
+# The twin-frame completion does not yet place a spout's lip: the register stage then carries the twin's
+# frame from the labels alone.
+_NOT_YET = {"spout"}
 
 
 @pytest.mark.parametrize("category, key", [
-    pytest.param(c, k, marks=pytest.mark.xfail(strict=True, reason="twin-frame completion of a scoop or spout"))
+    pytest.param(c, k, marks=pytest.mark.xfail(strict=True, reason="twin-frame completion of a spout"))
     if k in _NOT_YET else (c, k)
     for c in shapes.TOOL_CATEGORIES for k in shapes.make_object(c).features])
 def test_twin_frame_is_completed_from_a_one_sided_patch(category, key):
