@@ -37,6 +37,7 @@ class FrameConfig(BaseModel):
     edge_step_m: float = Field(0.004, gt=0.0)             # edge: the profile stepping back this much ends the edge
     vertex_radius_m: float = Field(0.005, gt=0.0)         # vertex: real points this close to the prior's axis count
     vertex_window_m: float = Field(0.06, gt=0.0)          # vertex: ... and this far along it either way
+    handle_cue: bool = True                               # edge: the spine is the blade's side in line with the handle
     rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
     refit: bool = True                                    # False: report the registration's prior frame
 
@@ -91,6 +92,12 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         if agree >= 1.0 and n_used >= cfg.min_points:        # again along the line found: a prior askew of the
             T2, r2, a2, n2, e2 = _edge(pts, every, T, extent_fit, cfg)   # blade sees only part of a long edge
             if a2 >= 1.0 and e2 >= extent_fit and _angle(T2[:3, 0], prior[:3, 0]) <= cfg.max_refit_deg:
+                T, residual, agree, n_used, extent_fit = T2, r2, a2, n2, e2
+        if cfg.handle_cue and _handle_behind_edge(every, T) is False:
+            F = T.copy()                        # the handle lies on this side: it is the spine, the edge is across
+            F[:3, 1], F[:3, 2] = -T[:3, 1], -T[:3, 2]
+            T2, r2, a2, n2, e2 = _edge(pts, every, F, extent_fit or extent, cfg)
+            if n2 >= cfg.min_points and _handle_behind_edge(every, T2) is True:
                 T, residual, agree, n_used, extent_fit = T2, r2, a2, n2, e2
         extent = extent_fit or extent
     else:
@@ -307,6 +314,38 @@ def _edge(pts, every, prior, extent, cfg):
     origin = c + x * mid + z * np.percentile(zz, 90) + y * float((o0 - c) @ y)
     residual = float(np.std(zz))
     return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(strip), max(arc, hi - lo)
+
+
+def _handle_behind_edge(every: np.ndarray, T: np.ndarray, bin_m: float = 0.01) -> bool | None:
+    """Whether the tool's handle lies behind the edge of frame T (4, 4: x along the edge, z from spine to edge,
+    origin on it). A knife's handle sits in line with its spine and the edge drops below it, so the handle's
+    points stay well back from the edge line while the blade's reach it; a frame on the spine has the
+    handle reaching its line too. The handle is the thick part along x (its points spread across the
+    blade's plane), the blade the thin part. None when the points cannot tell."""
+    x, z, o = T[:3, 0], T[:3, 2], T[:3, 3]
+    rel = every - o
+    tau, zeta, eta = rel @ x, rel @ z, rel @ np.cross(z, x)
+    keep = np.abs(eta) < 0.03
+    tau, zeta, eta = tau[keep], zeta[keep], eta[keep]
+    if len(tau) < 50:
+        return None
+    bins = np.floor((tau - tau.min()) / bin_m).astype(np.int64)
+    spread = np.full(bins.max() + 1, np.nan)
+    for b in np.unique(bins):
+        if (bins == b).sum() >= 10:
+            spread[b] = np.subtract(*np.percentile(eta[bins == b], [98, 2]))
+    if np.isfinite(spread).sum() < 4:
+        return None
+    thin = float(np.nanpercentile(spread, 25))
+    handle = np.isin(bins, np.flatnonzero(spread > 2.0 * thin + 0.002))
+    blade = np.isin(bins, np.flatnonzero(spread < 1.5 * thin))
+    if handle.sum() < 20 or blade.sum() < 20:
+        return None
+    depth = float(np.subtract(*np.percentile(zeta[blade], [98, 2])))
+    gap = float(np.percentile(zeta[handle], 98) - np.percentile(zeta[blade], 98))
+    if gap < -0.3 * depth:
+        return True
+    return False if gap > -0.15 * depth else None
 
 
 def _extrapolate(idx: list[int], values: np.ndarray, k: int) -> float:

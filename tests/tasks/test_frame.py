@@ -124,6 +124,27 @@ def test_edge_follows_a_blade_that_curves_up_into_its_tip_and_stops_at_the_handl
     assert frame.extent_m > 0.12
 
 
+@pytest.mark.parametrize("seed", [11, 12])
+def test_an_edge_registered_on_the_spine_is_turned_over_to_the_side_away_from_the_handle(seed):
+    rng = np.random.default_rng(seed)
+    truth = frame_matrix([0.0, 0.0, 0.5], [0, 1.0, 0], [1.0, 0, 0])          # x heel to tip, z spine to edge
+    n = 4000
+    blade = np.stack([rng.uniform(0.0, 0.14, n), rng.normal(0, 0.0004, n), rng.uniform(-0.03, 0.0, n)], 1)
+    m = 1500                                              # the handle: thick, in line with the spine, 12 mm back
+    handle = np.stack([rng.uniform(-0.11, -0.01, m), rng.uniform(0.0, 0.008, m), rng.uniform(-0.035, -0.012, m)], 1)
+    local = np.concatenate([blade, handle])                 # (along x, along y, along z) of the truth frame
+    pts = local @ truth[:3, :3].T + truth[:3, 3]
+    labels = ((local[:, 2] < -0.024) & (local[:, 0] > 0.03) & (local[:, 0] < 0.11)).astype(int)   # the spine
+    spine = truth.copy()                                    # the twin registered upside down: its edge on the spine
+    spine[:3, 1], spine[:3, 2] = -truth[:3, 1], -truth[:3, 2]
+    spine[:3, 3] = truth[:3, 3] + truth[:3, 0] * 0.07 - truth[:3, 2] * 0.03
+    frame = fit_frame(_registration(pts, None, labels, spine, extent=0.08), "edge", FrameConfig())
+    assert _angle(frame.z_axis, truth[:3, 2]) < 10.0
+    assert np.linalg.norm(np.array(frame.origin) - (truth[:3, 3] + truth[:3, 0] * 0.07)) < 0.008
+    kept = fit_frame(_registration(pts, None, labels, spine, extent=0.08), "edge", FrameConfig(handle_cue=False))
+    assert _angle(kept.z_axis, truth[:3, 2]) > 170.0
+
+
 @pytest.mark.parametrize("seed", [7, 8])
 def test_plane_grows_over_the_real_blade_and_stops_where_it_narrows_into_its_neck(seed):
     rng = np.random.default_rng(seed)
