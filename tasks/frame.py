@@ -121,7 +121,13 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
         z = z0
     angle = _angle(z, z0)
     agree = max(0.0, 1.0 - angle / (2.0 * cfg.max_refit_deg))
-    if angle > cfg.max_refit_deg:
+    # a face flat within the sensor's noise over many points is the real face, though the twin's pose tilts
+    # it more than max_refit_deg (a head of other proportions): trusted up to twice that, less agreeing
+    flat = np.sqrt(max(spread[0], 0.0)) < 0.5 * cfg.plane_inlier_m and len(cand) >= 3 * cfg.min_points \
+        and spread[1] >= 0.05 * spread[2]
+    if cfg.max_refit_deg < angle <= 2.0 * cfg.max_refit_deg and flat:
+        agree = 1.0 - angle / (4.0 * cfg.max_refit_deg)
+    elif angle > cfg.max_refit_deg:
         z, agree = z0, 0.5
         d = (cand - o0) @ z0
         c = o0 + z0 * np.median(d)

@@ -62,6 +62,20 @@ def test_plane_refit_recovers_normal_and_centre_from_a_prior_off_by_8_deg_and_4_
     assert np.linalg.det(R) > 0.999
 
 
+def test_a_flat_face_is_trusted_beyond_max_refit_deg_and_a_rough_patch_is_not():
+    rng = np.random.default_rng(3)
+    truth = frame_matrix([0.0, 0.01, 0.45], [0.1, 0.2, -1.0], [1, 0, 0])
+    prior = truth.copy()
+    prior[:3, :3] = _rot([1, 0, 0], 20.0) @ truth[:3, :3]          # the twin's head of other proportions
+    face, face_n = _disk(truth, 0.015, 600, rng, noise=0.0004)
+    frame = fit_frame(_registration(face, face_n, np.ones(600), prior), "plane", FrameConfig())
+    assert _angle(frame.z_axis, truth[:3, 2]) < 2.0
+    assert frame.confidence > 0.4
+    rough, rough_n = _disk(truth, 0.015, 600, rng, noise=0.004)     # as rough as a crowned or textured patch
+    frame = fit_frame(_registration(rough, rough_n, np.ones(600), prior), "plane", FrameConfig())
+    assert _angle(frame.z_axis, prior[:3, 2]) < 0.5 * FrameConfig().max_refit_deg   # held near the prior's normal
+
+
 def test_plane_origin_sits_on_the_outermost_layer_of_a_recessed_bottom():
     rng = np.random.default_rng(1)
     truth = frame_matrix([0.0, 0.0, 0.4], [0, 0, -1.0], [1, 0, 0])       # a mug bottom facing the sensor
