@@ -61,9 +61,10 @@ def ring_radius(region: np.ndarray, feature2twin: np.ndarray, surface: np.ndarra
 
 
 def refit_rim(points: np.ndarray, prior: np.ndarray, radius_m: float, max_tilt_deg: float,
-              n_sectors: int = 72, tol_m: float = 0.0025, seed: int = 0) -> RimFit | None:
+              n_sectors: int = 72, tol_m: float = 0.0025, min_depth: float = 0.3, seed: int = 0) -> RimFit | None:
     """The rim of radius about radius_m (m) among the real points (N, 3) around the axis of `prior` (4, 4, z
-    out of the opening), or None when too little of a circle of that size is seen."""
+    out of the opening), or None when too little of a circle of that size is seen or it has a floor close
+    behind it (less than min_depth of its radius: a bottom's foot ring)."""
     z0, o0 = prior[:3, 2], prior[:3, 3]
     e1, e2 = basis_across(z0)
     rel = points - o0
@@ -101,6 +102,14 @@ def refit_rim(points: np.ndarray, prior: np.ndarray, radius_m: float, max_tilt_d
     resid = float(np.sqrt(np.mean((np.hypot(*(q[inl] - centre).T) - rc) ** 2)))
     origin = c + f1 * centre[0] + f2 * centre[1]
     origin = origin + z * float(np.median((Q[inl] - origin) @ z))
+    # an opening looks into a hollow: real points inside the circle lie deep below it or not at all; a floor
+    # just behind the circle is a foot ring round a bottom (the twin registered upside down), not a rim
+    rel = points - origin
+    depth = rel @ z
+    axial = np.linalg.norm(rel - np.outer(depth, z), axis=1) < 0.5 * rc
+    inside = axial & (depth < 0.5 * rc)
+    if inside.sum() >= 5 and float(-np.percentile(depth[inside], 95)) < min_depth * rc:
+        return None
     return RimFit(origin, z, Q[inl], float(rc), resid, float(arc))
 
 

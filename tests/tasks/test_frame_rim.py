@@ -41,6 +41,19 @@ def test_the_rim_circle_is_found_above_a_prior_too_low_and_beside_a_handle_at_it
     assert abs(rim.radius_m - 0.04) < 0.002
 
 
+def test_a_foot_ring_round_a_bottom_is_no_rim_though_the_prior_says_opening():
+    rng = np.random.default_rng(5)
+    wall = _cup(rng, handle=False)
+    r = np.sqrt(rng.uniform(0, 1, 2000)) * 0.036
+    t = rng.uniform(0, 2 * np.pi, 2000)
+    bottom = np.stack([r * np.cos(t), r * np.sin(t), np.full(2000, 0.002)], 1)     # recessed 2 mm in its foot
+    pts = np.concatenate([wall, bottom])
+    upside_down = frame_from_axes(np.array([0.0, 0.0, 0.01]), np.array([0.0, 0.0, -1.0]), np.array([1.0, 0, 0]))
+    assert refit_rim(pts, upside_down, 0.038, 15.0) is None
+    right_way = frame_from_axes(np.array([0.0, 0.0, 0.085]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0, 0]))
+    assert refit_rim(pts, right_way, 0.038, 15.0) is not None
+
+
 def test_no_rim_is_claimed_where_nothing_round_of_that_size_is_seen():
     rng = np.random.default_rng(2)
     slab = np.stack([rng.uniform(-0.05, 0.05, 3000), rng.uniform(-0.01, 0.01, 3000), rng.normal(0, 0.0005, 3000)], 1)
