@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from twinframe.core.artifacts import FeatureFrame, TwinFeature
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
+from twinframe.tasks.frame_rim import refit_hollow, refit_rim
 
 FEATURE_TYPES = ("plane", "edge", "vertex")
 
@@ -36,6 +37,8 @@ class FrameConfig(BaseModel):
     edge_step_m: float = Field(0.004, gt=0.0)             # edge: the profile stepping back this much ends the edge
     vertex_radius_m: float = Field(0.005, gt=0.0)         # vertex: real points this close to the prior's axis count
     vertex_window_m: float = Field(0.06, gt=0.0)          # vertex: ... and this far along it either way
+    handle_cue: bool = True                               # edge: the spine is the blade's side in line with the handle
+    rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
     refit: bool = True                                    # False: report the registration's prior frame
 
 
@@ -65,10 +68,21 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)[labels]
     fit_quality = float(np.clip(reg.fitness, 0.0, 1.0))
     extent = float(reg.feature_extent_m)
-    if not cfg.refit or (feature_type == "plane" and len(pts) < cfg.min_points):
+    ring = float(getattr(reg, "feature_ring_m", 0.0))
+    rim = None
+    if cfg.refit and cfg.rim_refit and feature_type == "plane":
+        if ring > 0:
+            rim = refit_rim(every, prior, ring, cfg.max_refit_deg)
+        elif float(getattr(reg, "feature_hollow_m", 0.0)) > 0:
+            rim = refit_hollow(pts, prior, 2.0 * cfg.max_refit_deg)   # a rim all round holds a larger tilt
+    if rim is None and (not cfg.refit or (feature_type == "plane" and len(pts) < cfg.min_points)):
         support = min(1.0, len(pts) / max(cfg.min_points, 1))
         return _frame(prior, feature_type, 0.5 * fit_quality * support, len(pts), 0.0, extent)
-    if feature_type == "plane":
+    if rim is not None:                  # an opening or a hollow: the rim's centre, whatever the labels covered
+        T = frame_from_axes(rim.origin, rim.z, prior[:3, 0], z_is_unit=True)
+        residual, n_used, extent = rim.residual_m, len(rim.points), 2.0 * rim.radius_m
+        agree = 1.0 if rim.arc_share >= 0.5 else 0.8           # half a circle or more fixes its centre well
+    elif feature_type == "plane":
         every_nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)
         T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, getattr(reg, "patch_seen_share", (1.0, 1.0)), cfg,
                                                         every, every_nrm)
@@ -78,6 +92,12 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         if agree >= 1.0 and n_used >= cfg.min_points:        # again along the line found: a prior askew of the
             T2, r2, a2, n2, e2 = _edge(pts, every, T, extent_fit, cfg)   # blade sees only part of a long edge
             if a2 >= 1.0 and e2 >= extent_fit and _angle(T2[:3, 0], prior[:3, 0]) <= cfg.max_refit_deg:
+                T, residual, agree, n_used, extent_fit = T2, r2, a2, n2, e2
+        if cfg.handle_cue and _handle_behind_edge(every, T) is False:
+            F = T.copy()                        # the handle lies on this side: it is the spine, the edge is across
+            F[:3, 1], F[:3, 2] = -T[:3, 1], -T[:3, 2]
+            T2, r2, a2, n2, e2 = _edge(pts, every, F, extent_fit or extent, cfg)
+            if n2 >= cfg.min_points and _handle_behind_edge(every, T2) is True:
                 T, residual, agree, n_used, extent_fit = T2, r2, a2, n2, e2
         extent = extent_fit or extent
     else:
@@ -101,7 +121,13 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
         z = z0
     angle = _angle(z, z0)
     agree = max(0.0, 1.0 - angle / (2.0 * cfg.max_refit_deg))
-    if angle > cfg.max_refit_deg:
+    # a face flat within the sensor's noise over many points is the real face, though the twin's pose tilts
+    # it more than max_refit_deg (a head of other proportions): trusted up to twice that, less agreeing
+    flat = np.sqrt(max(spread[0], 0.0)) < 0.5 * cfg.plane_inlier_m and len(cand) >= 3 * cfg.min_points \
+        and spread[1] >= 0.05 * spread[2]
+    if cfg.max_refit_deg < angle <= 2.0 * cfg.max_refit_deg and flat:
+        agree = 1.0 - angle / (4.0 * cfg.max_refit_deg)
+    elif angle > cfg.max_refit_deg:
         z, agree = z0, 0.5
         d = (cand - o0) @ z0
         c = o0 + z0 * np.median(d)
@@ -294,6 +320,38 @@ def _edge(pts, every, prior, extent, cfg):
     origin = c + x * mid + z * np.percentile(zz, 90) + y * float((o0 - c) @ y)
     residual = float(np.std(zz))
     return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(strip), max(arc, hi - lo)
+
+
+def _handle_behind_edge(every: np.ndarray, T: np.ndarray, bin_m: float = 0.01) -> bool | None:
+    """Whether the tool's handle lies behind the edge of frame T (4, 4: x along the edge, z from spine to edge,
+    origin on it). A knife's handle sits in line with its spine and the edge drops below it, so the handle's
+    points stay well back from the edge line while the blade's reach it; a frame on the spine has the
+    handle reaching its line too. The handle is the thick part along x (its points spread across the
+    blade's plane), the blade the thin part. None when the points cannot tell."""
+    x, z, o = T[:3, 0], T[:3, 2], T[:3, 3]
+    rel = every - o
+    tau, zeta, eta = rel @ x, rel @ z, rel @ np.cross(z, x)
+    keep = np.abs(eta) < 0.03
+    tau, zeta, eta = tau[keep], zeta[keep], eta[keep]
+    if len(tau) < 50:
+        return None
+    bins = np.floor((tau - tau.min()) / bin_m).astype(np.int64)
+    spread = np.full(bins.max() + 1, np.nan)
+    for b in np.unique(bins):
+        if (bins == b).sum() >= 10:
+            spread[b] = np.subtract(*np.percentile(eta[bins == b], [98, 2]))
+    if np.isfinite(spread).sum() < 4:
+        return None
+    thin = float(np.nanpercentile(spread, 25))
+    handle = np.isin(bins, np.flatnonzero(spread > 2.0 * thin + 0.002))
+    blade = np.isin(bins, np.flatnonzero(spread < 1.5 * thin))
+    if handle.sum() < 20 or blade.sum() < 20:
+        return None
+    depth = float(np.subtract(*np.percentile(zeta[blade], [98, 2])))
+    gap = float(np.percentile(zeta[handle], 98) - np.percentile(zeta[blade], 98))
+    if gap < -0.3 * depth:
+        return True
+    return False if gap > -0.15 * depth else None
 
 
 def _extrapolate(idx: list[int], values: np.ndarray, k: int) -> float:
