@@ -42,9 +42,8 @@ class Plan:
     def task_runner(self):
         """A fresh Prefect task runner for this plan (use it as a context manager)."""
         if self.kind == "processes":
-            from prefect.task_runners import ProcessPoolTaskRunner
-            return ProcessPoolTaskRunner(max_workers=self.workers, initializer=exit_with_parent,
-                                         initargs=(os.getpid(),))
+            return _process_pool_runner_class()(max_workers=self.workers, initializer=exit_with_parent,
+                                                initargs=(os.getpid(),))
         if self.kind == "dask":
             dask_task_runner = _dask_task_runner_class()
             import dask
@@ -109,6 +108,30 @@ def plan(items: int, workers: Optional[int] = None, cluster: Optional[str] = Non
         return Plan("dask", address=cluster.rstrip("/"), retries=retries)
     n = min(workers or cores(), max(items, 1))
     return Plan("serial" if n == 1 else "processes", workers=n, retries=retries)
+
+
+def _process_pool_runner_class():
+    from prefect.task_runners import ProcessPoolTaskRunner
+
+    class WorkerSafeProcessPoolTaskRunner(ProcessPoolTaskRunner):
+        """Prefect's process pool, safe to leave after a worker was killed.
+
+        The workers send their logs and events through one multiprocessing queue whose write lock they
+        share. A worker killed while writing keeps that lock forever: Prefect's shutdown message then
+        never gets through, its forwarding thread is left running, and at interpreter exit
+        multiprocessing joins the queue's feeder thread, which waits for the lock: the batch process
+        never exits. Cancelling that join (the documented remedy) lets it exit.
+        """
+
+        def __exit__(self, *exc):
+            try:
+                super().__exit__(*exc)
+            finally:
+                queue = getattr(self, "_subprocess_message_queue", None)     # left set when shutdown stalled
+                if queue is not None:
+                    queue.cancel_join_thread()
+
+    return WorkerSafeProcessPoolTaskRunner
 
 
 def _dask_task_runner_class():

@@ -276,3 +276,22 @@ def test_two_batches_on_one_store_at_once_compute_each_key_once(toy, dask_cluste
     outs = [p.communicate(timeout=240) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs
     assert sorted(n for n, _ in computations(toy.log)) == [1, 2, 3]
+
+
+_STALLED_POOL = """
+from twinframe.flows.engine import prefect_env
+prefect_env.configure("ephemeral")
+from twinframe.flows.engine.parallel import Plan
+with Plan("processes", workers=2).task_runner() as runner:
+    # what a worker killed in the middle of sending a log line leaves behind: the queue's shared write
+    # lock held for good, so Prefect's shutdown message cannot be sent
+    runner._subprocess_message_queue._wlock.acquire()
+print("left the pool", flush=True)
+"""
+
+
+@pytest.mark.slow
+def test_a_batch_process_exits_after_a_killed_worker_left_the_message_queue_locked(tmp_path):
+    r = subprocess.run([sys.executable, "-c", _STALLED_POOL], cwd=REPO, capture_output=True, text=True, timeout=90,
+                       env=dict(os.environ, TWINFRAME_PREFECT_HOME=str(tmp_path)))
+    assert r.returncode == 0 and "left the pool" in r.stdout, r.stderr[-2000:]
