@@ -19,7 +19,7 @@ def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
 def lifted_point_precision(twins: TwinSet, feature: TwinFeature) -> float:
     """Fraction of the feature points (twin frame) whose nearest tool triangle lies on the feature part."""
     from twinframe.tasks.models.offline.depth_lift import tool_mesh
-    from twinframe.tasks.models.offline.procedural import raycasting_scene
+    from twinframe.tasks.raycast import raycasting_scene
 
     tool2scene = np.asarray(twins.scene.tool2scene)
     pts = feature.feature_points @ tool2scene[:3, :3].T + tool2scene[:3, 3]

@@ -8,7 +8,7 @@ from twinframe.core.artifacts import CandidateScore, Masks, Scores, TwinFeature
 from twinframe.core.errors import PipelineError
 from twinframe.flows.pipelines.slots import default_backend
 from twinframe.tasks.models.offline.depth_lift import tool_mesh
-from twinframe.tasks.models.offline.procedural import raycasting_scene
+from twinframe.tasks.raycast import raycasting_scene
 from twinframe.tasks.reconstruct import ReconstructConfig, reconstruct
 
 HAMMER = ("hammer", "nail", "striking_face")

@@ -9,8 +9,9 @@ from pydantic import ValidationError
 from twinframe.core.artifacts import TaskSpec, TwinSet
 from twinframe.core.errors import ConfigError
 from twinframe.flows.pipelines.slots import default_backend
-from twinframe.tasks.models.offline.procedural import ProceduralTwin, raycasting_scene
+from twinframe.tasks.models.offline.procedural import ProceduralTwin
 from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
+from twinframe.tasks.raycast import raycasting_scene
 from twinframe.tasks.twin import TwinConfig, make_twins
 
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",

@@ -18,7 +18,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from twinframe.core.artifacts import Detections, Mesh, TaskSpec, TwinSet, TwinView, ViewBox
 from twinframe.core.errors import PipelineError
 from twinframe.core.lazy import lazy_import
-from twinframe.tasks.models.offline.procedural import camera_rays, raycasting_scene
+from twinframe.tasks.models.offline.procedural import camera_rays
+from twinframe.tasks.raycast import raycasting_scene
 
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 trimesh = lazy_import("trimesh")    # loaded on first use

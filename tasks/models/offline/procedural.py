@@ -20,6 +20,7 @@ from twinframe.core.lazy import lazy_import
 from twinframe.tasks.mesh_io import UserTwinMesh
 from twinframe.tasks.models.offline.procedural_scenes import RELATIONS, Relation, contact_relation, fitted_target_scale
 from twinframe.tasks.models.offline.user_twin import RegionSettings, user_tool
+from twinframe.tasks.raycast import raycasting_scene
 from twinframe.tasks.shapes.catalog import PartedMesh, make_object, sample_params
 
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
@@ -147,16 +148,6 @@ def _pixel_rays(camera: Camera, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     K, c2w = np.asarray(camera.K, np.float64), np.asarray(camera.cam2world, np.float64)
     d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(len(u))], -1) @ c2w[:3, :3].T
     return np.concatenate([np.broadcast_to(c2w[:3, 3], d.shape), d], -1).astype(np.float32)
-
-
-def raycasting_scene(vertices: np.ndarray, faces: np.ndarray) -> o3d.t.geometry.RaycastingScene:
-    """A RaycastingScene of one triangle mesh ((N, 3) m, (M, 3) int)."""
-    t = o3d.t.geometry.TriangleMesh()
-    t.vertex.positions = o3d.core.Tensor(np.asarray(vertices, np.float32))
-    t.triangle.indices = o3d.core.Tensor(np.asarray(faces, np.int32))
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(t)
-    return scene
 
 
 class _Renderer:

@@ -21,6 +21,7 @@ from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import orthogonal_unit
 from twinframe.core.lazy import lazy_import
 from twinframe.tasks.mesh_io import UserTwinMesh
+from twinframe.tasks.raycast import raycasting_scene
 from twinframe.tasks.shapes.catalog import FeatureGT, PartedMesh
 
 o3d = lazy_import("open3d")          # loaded on first use
@@ -61,7 +62,7 @@ def user_tool(user: UserTwinMesh, category: str, feature_key: str, feature_type:
         raise ConfigError(f"twin: the mesh {user.source!r} has no feature marked; add twin.feature_points: a few "
                           f"[x, y, z] points on the {feature_name} ({feature_type}), in the mesh file's "
                           "coordinates and units, e.g. read off in MeshLab or Blender")
-    scene = _scene(v, f)
+    scene = raycasting_scene(v, f)
     snapped, tri = _closest(scene, pts)
     offset = np.linalg.norm(snapped - pts, axis=1)
     worst = int(np.argmax(offset))
@@ -97,15 +98,6 @@ def _check_size(size: float, user: UserTwinMesh) -> None:
 def _scale(user: UserTwinMesh) -> float:
     from twinframe.tasks.mesh_io import UNIT_SCALE_M
     return UNIT_SCALE_M.get(user.units, 1.0)
-
-
-def _scene(v: np.ndarray, f: np.ndarray):
-    t = o3d.t.geometry.TriangleMesh()
-    t.vertex.positions = o3d.core.Tensor(np.asarray(v, np.float32))
-    t.triangle.indices = o3d.core.Tensor(np.asarray(f, np.int32))
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(t)
-    return scene
 
 
 def _closest(scene, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
