@@ -57,15 +57,16 @@ def _score():
     return stage, backend_cls
 
 
-def test_score_closure_reaches_procedural_through_its_backend():
-    """score -> geometric_quality -> depth_lift -> procedural: the module the hand-kept list missed."""
+def test_score_closure_reaches_raycast_through_its_backend():
+    """score -> geometric_quality -> depth_lift -> raycast: three imports deep, only through the backend
+    (the hand-kept list once missed this path, when the raycasting helper still lived in procedural)."""
     stage, backend_cls = _score()
     roots = roots_of(stage.run, stage.config, backend_cls, *stage.outputs.values())
     reached = code_version.closure(tuple(sorted(roots)))
     for module in ("twinframe.tasks.score", backend_cls.__module__,
                    "twinframe.tasks.models.offline.geometric_quality",
                    "twinframe.tasks.models.offline.depth_lift",
-                   "twinframe.tasks.models.offline.procedural"):
+                   "twinframe.tasks.raycast"):
         assert module in reached, f"{module} is not in the score stage's code closure {reached}"
     assert all(m.startswith("twinframe.") for m in reached)
 
