@@ -175,12 +175,14 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
             print(f"[{done[0]}/{len(items)}] {row['status']:<6} {row['seconds']:6.2f} s  {row['label']}",
                   file=sys.stderr, flush=True)
 
-    from twinframe.flows.engine.prefect_flows import batch_flow
     t0, batch_started = time.perf_counter(), time.time()
     here = frozenset() if plan.kind == "serial" else nothing_to_compute(items, store_root, default_store)
     if here and not quiet:
         print(f"{len(here)} of {len(items)} runs have every stage stored; they run in this process", file=out,
               flush=True)
+    if plan.kind == "processes" and len(here) < len(items):
+        parallel.worker_context(plan.workers)     # the workers' fork server imports while Prefect starts
+    from twinframe.flows.engine.prefect_flows import batch_flow
     results = batch_flow(items, run_item, name=path.stem, plan=plan, progress=progress, failed=_failed_row,
                          kwargs={"store_root": store_root, "default_store": default_store,
                                  "prefect_api": os.environ.get("PREFECT_API_URL")}, here=here)

@@ -8,6 +8,7 @@ Import Prefect-dependent parts only after `twinframe.flows.engine.prefect_env.co
 """
 from __future__ import annotations
 
+import multiprocessing
 import os
 import re
 import threading
@@ -43,7 +44,7 @@ class Plan:
         """A fresh Prefect task runner for this plan (use it as a context manager)."""
         if self.kind == "processes":
             return _process_pool_runner_class()(max_workers=self.workers, initializer=exit_with_parent,
-                                                initargs=(os.getpid(),))
+                                                initargs=(os.getpid(),), mp_context=worker_context(self.workers))
         if self.kind == "dask":
             dask_task_runner = _dask_task_runner_class()
             import dask
@@ -62,18 +63,68 @@ class Plan:
         raise ValueError(f"a {self.kind} plan has no task runner")
 
 
+# What a batch worker imports before its first item, about 3 s of a core. A fork server imports it once, and
+# while the batch process is still starting, so each worker forks ready instead of importing it again.
+WORKER_PRELOAD = ("twinframe.flows.batch", "twinframe.flows.api", "prefect.flow_engine", "prefect.task_engine",
+                  "numpy", "scipy.spatial", "cv2", "open3d", "trimesh", "sklearn.feature_extraction.text")
+
+
+# Native thread pools sized for the whole machine, in every one of N workers, oversubscribe the cores (and
+# OpenMP's idle threads spin): each worker gets its share, as Dask's nanny does for its workers.
+_THREAD_POOLS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def worker_context(workers: int = 1):
+    """The multiprocessing context of batch workers: a fork server with WORKER_PRELOAD imported, where the
+    platform has one (Linux, macOS), else spawn (what Prefect's runner uses). Call it early: the server is
+    started here and imports in the background; workers forked from it wait only for what is left.
+
+    The server is forked from nothing but a fresh interpreter that imported modules (no threads, no
+    computation), which keeps forking safe; the environment it and its workers see is this process's now,
+    so call it after `prefect_env.configure`. Their thread pools get cores // `workers` threads each, unless
+    the environment says otherwise. The server is started once per process: the first call's `workers` holds."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    from multiprocessing import forkserver
+    share = str(max(1, cores() // max(workers, 1)))
+    unset = [name for name in _THREAD_POOLS if name not in os.environ]
+    os.environ.update({name: share for name in unset})        # seen by the server (and its workers) only
+    try:
+        forkserver.ensure_running()         # returns at once; the server imports while we go on
+    finally:
+        for name in unset:
+            os.environ.pop(name, None)
+    return ctx
+
+
 def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
     """Worker-process initializer: end this worker soon after the batch process that started it is gone.
 
     A pool worker waits for its next item forever; when the batch is killed (SIGKILL, an OOM kill, a
-    closed terminal) nobody would tell it to stop, and idle workers would pile up over the days.
+    closed terminal) nobody would tell it to stop, and idle workers would pile up over the days. A worker
+    forked by a fork server is that server's child, and the server exits with the batch process: either
+    way the worker's parent changes when the batch is gone.
     """
+    started_under = os.getppid()
+
     def watch() -> None:
-        while os.getppid() == parent_pid:
+        while os.getppid() == started_under and _alive(parent_pid):
             time.sleep(poll_s)
         os._exit(1)
 
     threading.Thread(target=watch, name="twinframe-exit-with-parent", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:                     # alive, someone else's (a reused pid): the parent check decides
+        return True
+    return True
 
 
 def cores() -> int:
@@ -111,10 +162,15 @@ def plan(items: int, workers: Optional[int] = None, cluster: Optional[str] = Non
 
 
 def _process_pool_runner_class():
+    import prefect.task_runners as prefect_task_runners
     from prefect.task_runners import ProcessPoolTaskRunner
 
     class WorkerSafeProcessPoolTaskRunner(ProcessPoolTaskRunner):
-        """Prefect's process pool, safe to leave after a worker was killed.
+        """Prefect's process pool, with workers from `mp_context` and safe to leave after a worker was killed.
+
+        Prefect's runner always spawns its workers (a fresh interpreter that imports everything again) and
+        takes no start method; its `__enter__` is given the context asked for instead, which it uses for
+        both the pool and the message queue the workers write to.
 
         The workers send their logs and events through one multiprocessing queue whose write lock they
         share. A worker killed while writing keeps that lock forever: Prefect's shutdown message then
@@ -122,6 +178,24 @@ def _process_pool_runner_class():
         multiprocessing joins the queue's feeder thread, which waits for the lock: the batch process
         never exits. Cancelling that join (the documented remedy) lets it exit.
         """
+
+        def __init__(self, *args, mp_context=None, **kwargs):
+            super().__init__(*args, **kwargs)
+            self._mp_context = mp_context
+
+        def __enter__(self):
+            if self._mp_context is None:
+                return super().__enter__()
+            prefect_task_runners.multiprocessing = _WithContext(self._mp_context)
+            try:
+                return super().__enter__()
+            finally:
+                prefect_task_runners.multiprocessing = multiprocessing
+
+        def duplicate(self):
+            twin = super().duplicate()
+            twin._mp_context = self._mp_context
+            return twin
 
         def __exit__(self, *exc):
             try:
@@ -132,6 +206,19 @@ def _process_pool_runner_class():
                     queue.cancel_join_thread()
 
     return WorkerSafeProcessPoolTaskRunner
+
+
+class _WithContext:
+    """The multiprocessing module as Prefect's runner sees it while it starts: any context asked for is ours."""
+
+    def __init__(self, ctx):
+        self._ctx = ctx
+
+    def get_context(self, method=None):
+        return self._ctx
+
+    def __getattr__(self, name):
+        return getattr(multiprocessing, name)
 
 
 def _dask_task_runner_class():

@@ -295,3 +295,33 @@ def test_a_batch_process_exits_after_a_killed_worker_left_the_message_queue_lock
     r = subprocess.run([sys.executable, "-c", _STALLED_POOL], cwd=REPO, capture_output=True, text=True, timeout=90,
                        env=dict(os.environ, TWINFRAME_PREFECT_HOME=str(tmp_path)))
     assert r.returncode == 0 and "left the pool" in r.stdout, r.stderr[-2000:]
+
+
+_FORKED_WORKER = """
+import concurrent.futures, json, os, sys
+from twinframe.flows.engine import parallel
+ctx = parallel.worker_context(workers=2)
+loaded = "[n for n, m in __import__('sys').modules.items() if type(m).__name__ != '_LazyModule']"   # run, not lazy
+before = eval(loaded)
+with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
+    modules = pool.submit(eval, loaded).result(timeout=120)
+    threads = pool.submit(os.getenv, "OMP_NUM_THREADS").result(timeout=60)
+print(json.dumps({"start": ctx.get_start_method(), "modules": modules, "threads": threads, "here_before": before,
+                  "here_after": os.environ.get("OMP_NUM_THREADS")}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(sys.platform == "win32", reason="no fork server on Windows: workers are spawned there")
+def test_batch_workers_fork_from_a_server_that_already_imported_what_an_item_needs(tmp_path):
+    import json
+    env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    r = subprocess.run([sys.executable, "-c", _FORKED_WORKER], cwd=REPO, capture_output=True, text=True, timeout=180,
+                       env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    seen = json.loads(r.stdout)
+    assert seen["start"] == "forkserver"
+    assert {"open3d", "twinframe.flows.api", "prefect.task_engine"} <= set(seen["modules"])   # nothing left to import
+    assert "open3d" not in seen["here_before"]                        # the batch process itself did not import it
+    assert seen["threads"] == str(max(1, parallel.cores() // 2))       # each worker its share of the cores
+    assert seen["here_after"] is None                                  # ...and the batch process keeps its own
