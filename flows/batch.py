@@ -180,8 +180,8 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
     if here and not quiet:
         print(f"{len(here)} of {len(items)} runs have every stage stored; they run in this process", file=out,
               flush=True)
-    if plan.kind == "processes" and len(here) < len(items):
-        parallel.worker_context(plan.workers)     # the workers' fork server imports while Prefect starts
+    if len(here) < len(items):
+        parallel.start_workers_early(plan)      # the workers' fork server imports while Prefect starts here
     from twinframe.flows.engine.prefect_flows import batch_flow
     results = batch_flow(items, run_item, name=path.stem, plan=plan, progress=progress, failed=_failed_row,
                          kwargs={"store_root": store_root, "default_store": default_store,

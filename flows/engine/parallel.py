@@ -57,6 +57,13 @@ class Plan:
                              "distributed.scheduler.worker-saturation": 1.0})
             if self.address:
                 return dask_task_runner(address=self.address)
+            # Dask's statistical profiler samples every thread's stack each 10 ms, for its dashboard, which a
+            # LocalCluster started for one batch has not got.
+            dask.config.set({"distributed.worker.profile.enabled": False})
+            if worker_context(self.workers, DASK_PRELOAD).get_start_method() == "forkserver":
+                # The LocalCluster's worker processes fork from the same preloaded server (Dask spawns them
+                # by default; its nanny still gives each one thread per pool).
+                dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"})
             return dask_task_runner(cluster_class="distributed.LocalCluster",
                                     cluster_kwargs={"n_workers": self.workers, "threads_per_worker": 1,
                                                     "processes": True, "dashboard_address": None})
@@ -67,6 +74,7 @@ class Plan:
 # while the batch process is still starting, so each worker forks ready instead of importing it again.
 WORKER_PRELOAD = ("twinframe.flows.batch", "twinframe.flows.api", "prefect.flow_engine", "prefect.task_engine",
                   "numpy", "scipy.spatial", "cv2", "open3d", "trimesh", "sklearn.feature_extraction.text")
+DASK_PRELOAD = ("distributed", "prefect_dask")      # what a LocalCluster's workers import besides
 
 
 # Native thread pools sized for the whole machine, in every one of N workers, oversubscribe the cores (and
@@ -74,7 +82,7 @@ WORKER_PRELOAD = ("twinframe.flows.batch", "twinframe.flows.api", "prefect.flow_
 _THREAD_POOLS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def worker_context(workers: int = 1):
+def worker_context(workers: int = 1, extra: tuple[str, ...] = ()):
     """The multiprocessing context of batch workers: a fork server with WORKER_PRELOAD imported, where the
     platform has one (Linux, macOS), else spawn (what Prefect's runner uses). Call it early: the server is
     started here and imports in the background; workers forked from it wait only for what is left.
@@ -82,11 +90,11 @@ def worker_context(workers: int = 1):
     The server is forked from nothing but a fresh interpreter that imported modules (no threads, no
     computation), which keeps forking safe; the environment it and its workers see is this process's now,
     so call it after `prefect_env.configure`. Their thread pools get cores // `workers` threads each, unless
-    the environment says otherwise. The server is started once per process: the first call's `workers` holds."""
+    the environment says otherwise. The server is started once per process: the first call's settings hold."""
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    ctx.set_forkserver_preload(list(WORKER_PRELOAD + extra))     # a module not installed is skipped
     from multiprocessing import forkserver
     share = str(max(1, cores() // max(workers, 1)))
     unset = [name for name in _THREAD_POOLS if name not in os.environ]
@@ -97,6 +105,15 @@ def worker_context(workers: int = 1):
         for name in unset:
             os.environ.pop(name, None)
     return ctx
+
+
+def start_workers_early(plan: Plan) -> None:
+    """Start the fork server of a plan whose workers are processes forked here (`processes`, a LocalCluster), so
+    that its imports overlap the batch's own start-up."""
+    if plan.kind == "processes":
+        worker_context(plan.workers)
+    elif plan.kind == "dask" and not plan.address:
+        worker_context(plan.workers, DASK_PRELOAD)
 
 
 def exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:

@@ -205,6 +205,18 @@ def _alive(pid: int) -> bool:
         return True
 
 
+@pytest.mark.slow
+def test_a_local_dask_cluster_runs_the_items_in_its_own_worker_processes(toy, capsys):
+    pytest.importorskip("distributed")
+    path = toy.batch("local.yaml", ns=(1, 2, 3))
+    code = batch.run_batch(path, json_out=True, store_override=toy.store, quiet=True, cluster="local:2")
+    rows = _rows(capsys)
+    assert code == 0, [(r["label"], r["status"], r["error"]) for r in rows]
+    workers = {int(r["worker"].rsplit(":", 1)[1]) for r in rows}
+    assert os.getpid() not in workers and 1 <= len(workers) <= 2
+    assert sorted(n for n, _ in computations(toy.log)) == [1, 2, 3]          # each item computed once
+
+
 # ---------------------------------------------------------------------- a Dask cluster on loopback
 
 def _free_port() -> int:
