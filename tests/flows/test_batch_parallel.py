@@ -239,7 +239,8 @@ def dask_cluster(toy_env):
     address = f"tcp://127.0.0.1:{port}"
     for _ in range(2):
         procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-                                       "--nworkers", "1", "--no-dashboard", "--host", "127.0.0.1"],
+                                       "--nworkers", "1", "--no-dashboard", "--host", "127.0.0.1",
+                                       "--preload", "twinframe.flows.batch"],            # as the README says
                                       env=env, cwd=toy_env, stdout=logs, stderr=logs, start_new_session=True))
     from distributed import Client
     with Client(address, timeout=60) as client:
