@@ -34,19 +34,79 @@ def batch_file(folder: Path, tasks: int, seeds: int) -> Path:
     return path
 
 
-def timed_batch(path: Path, store: Path, env: dict, *extra: str) -> tuple[float, dict]:
+CPU_S: dict[str, float] = {}      # CPU seconds of each batch's processes, and of the Prefect server meanwhile
+
+
+def timed_batch(label: str, path: Path, store: Path, env: dict, *extra: str) -> tuple[float, dict]:
+    server0 = _cpu_seconds(_server_pids(env))
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "twinframe.flows.cli.main", "batch", str(path), "--store", str(store),
-                        "--json", "--quiet", *extra], cwd=REPO, env=env, capture_output=True, text=True)
+    proc = subprocess.Popen([sys.executable, "-m", "twinframe.flows.cli.main", "batch", str(path), "--store",
+                             str(store), "--json", "--quiet", *extra], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    seen: dict[int, float] = {}
+    stdout, stderr = _watch(proc, seen)
     dt = time.perf_counter() - t0
+    CPU_S[label] = sum(seen.values())
+    CPU_S[label + " server"] = _cpu_seconds(_server_pids(env)) - server0
     try:
-        out = json.loads(r.stdout)
+        out = json.loads(stdout)
     except ValueError:
-        sys.exit(f"batch {' '.join(extra)} failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
-    if r.returncode != 0:
+        sys.exit(f"batch {' '.join(extra)} failed ({proc.returncode}): {stderr.strip()[-2000:]}")
+    if proc.returncode != 0:
         bad = [(x["label"], x["error"]) for x in out["runs"] if x["status"] != "ok"]
         print(f"  note: {len(bad)} runs failed with {' '.join(extra)}: {bad[:3]}", file=sys.stderr)
     return dt, out
+
+
+def _watch(proc: subprocess.Popen, seen: dict[int, float]) -> tuple[str, str]:
+    """Wait for the batch, noting the CPU seconds of every process of its session (its workers, a fork
+    server, a LocalCluster's) as last seen: they are not all its waited-for children. Linux only (/proc)."""
+    import threading
+    out: dict[str, str] = {}
+    reader = threading.Thread(target=lambda: out.update(zip(("out", "err"), proc.communicate())), daemon=True)
+    reader.start()
+    while reader.is_alive():
+        for pid in _session(proc.pid):
+            seen[pid] = _cpu_seconds([pid])
+        reader.join(0.1)
+    return out.get("out", ""), out.get("err", "")
+
+
+def _session(sid: int) -> list[int]:
+    pids = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[3]) == sid:
+                pids.append(int(entry.name))
+        except (OSError, ValueError, IndexError):
+            pass
+    return pids
+
+
+def _server_pids(env: dict) -> list[int]:
+    port = env.get("PREFECT_API_URL", "").rsplit(":", 1)[-1].split("/")[0]
+    pids = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            words = (entry / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"server" in words and b"start" in words and port.encode() in words:
+            pids.append(int(entry.name))
+            pids += [int(c) for c in (entry / "task" / entry.name / "children").read_text().split()
+                     if (entry / "task" / entry.name / "children").exists()]
+    return pids
+
+
+def _cpu_seconds(pids: list[int]) -> float:
+    total = 0.0
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError):
+            pass
+    return total
 
 
 def store_costs(store_root: Path, config: Path, repeats: int = 5) -> dict[str, float]:
@@ -114,11 +174,11 @@ def main() -> None:
     n = args.tasks * args.seeds
     w = str(args.workers)
 
-    serial_s, serial = timed_batch(path, work / "serial", env, "--workers", "1")
-    workers_s, _ = timed_batch(path, work / "workers", env, "--workers", w)
-    cluster_s, _ = timed_batch(path, work / "cluster", env, "--cluster", f"local:{w}")
-    cached_s, cached = timed_batch(path, work / "serial", env)                       # default: the cores here
-    cached_serial_s, cached_serial = timed_batch(path, work / "serial", env, "--workers", "1")
+    serial_s, serial = timed_batch("serial", path, work / "serial", env, "--workers", "1")
+    workers_s, _ = timed_batch("workers", path, work / "workers", env, "--workers", w)
+    cluster_s, _ = timed_batch("cluster", path, work / "cluster", env, "--cluster", f"local:{w}")
+    cached_s, cached = timed_batch("cached", path, work / "serial", env)              # default: the cores here
+    cached_serial_s, cached_serial = timed_batch("cached serial", path, work / "serial", env, "--workers", "1")
     hits = [(r["ran"], r["cached"]) for r in cached["runs"] + cached_serial["runs"]]
     if any(ran for ran, _ in hits):
         print(f"  note: the cached re-runs computed stages: {hits}", file=sys.stderr)
@@ -140,6 +200,9 @@ def main() -> None:
         print(f"  {name:<46} {v:8.2f} s")
     print(f"  speedup with --workers {w}: {serial_s / workers_s:.2f} (goal >= 1.7); cluster / workers "
           f"{cluster_s / workers_s:.2f} (goal <= 1.15)")
+    if Path("/proc/self/stat").exists():
+        print("  CPU seconds (the batch's processes + the Prefect server meanwhile): " + ", ".join(
+            f"{k} {CPU_S[k]:.1f} + {CPU_S[k + ' server']:.1f}" for k in ("serial", "workers", "cluster", "cached")))
     print(f"  store with {args.records} more run records (indexed once in {index_s:.2f} s):")
     for k in before:
         print(f"    {k:<30} {before[k] * 1000:8.1f} ms -> {after[k] * 1000:8.1f} ms (+{overhead[k] * 1000:.1f} ms)")
