@@ -78,6 +78,7 @@ def cache_clear() -> None:
 
 # ---------------------------------------------------------------- private
 
+@lru_cache(maxsize=None)      # like the module hashes: read once per process (getsource tokenizes the whole file)
 def _function_source(fn: Callable) -> bytes:
     try:
         return inspect.getsource(fn).encode()
