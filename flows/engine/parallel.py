@@ -91,8 +91,14 @@ def worker_context(workers: int = 1, extra: tuple[str, ...] = ()):
     computation), which keeps forking safe; the environment it and its workers see is this process's now,
     so call it after `prefect_env.configure`. Their thread pools get cores // `workers` threads each, unless
     the environment says otherwise. The server is started once per process: the first call's settings hold."""
+    global _SERVER_ENVIRONMENT
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
+    if _SERVER_ENVIRONMENT is not None and _SERVER_ENVIRONMENT != _environment():
+        # The server runs with the environment it started with (Prefect read its API there at import): a
+        # later batch in this process that reports elsewhere gets fresh interpreters instead.
+        return multiprocessing.get_context("spawn")
+    _SERVER_ENVIRONMENT = _environment()
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(list(WORKER_PRELOAD + extra))     # a module not installed is skipped
     from multiprocessing import forkserver
@@ -105,6 +111,15 @@ def worker_context(workers: int = 1, extra: tuple[str, ...] = ()):
         for name in unset:
             os.environ.pop(name, None)
     return ctx
+
+
+_SERVER_ENVIRONMENT: Optional[dict[str, str]] = None
+
+
+def _environment() -> dict[str, str]:
+    """What a worker's behaviour depends on in the environment: Prefect's and twinframe's settings, the paths."""
+    return {k: v for k, v in os.environ.items()
+            if k.startswith(("PREFECT_", "TWINFRAME_", "DASK_")) or k in ("PYTHONPATH", "PATH", "HOME")}
 
 
 def start_workers_early(plan: Plan) -> None:

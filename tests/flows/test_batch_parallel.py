@@ -310,6 +310,13 @@ def test_a_batch_process_exits_after_a_killed_worker_left_the_message_queue_lock
     assert r.returncode == 0 and "left the pool" in r.stdout, r.stderr[-2000:]
 
 
+@pytest.mark.skipif(sys.platform == "win32", reason="no fork server on Windows: workers are spawned there")
+def test_a_later_batch_that_reports_to_another_prefect_api_gets_fresh_worker_interpreters(monkeypatch):
+    parallel.worker_context(2)                           # the fork server of this process, started now or before
+    monkeypatch.setenv("PREFECT_API_URL", "http://127.0.0.1:9/api")
+    assert parallel.worker_context(2).get_start_method() == "spawn"      # its workers would report to the old one
+
+
 _FORKED_WORKER = """
 import concurrent.futures, json, os, sys
 from twinframe.flows.engine import parallel
