@@ -144,10 +144,14 @@ def test_points_far_from_the_mesh_are_refused_with_the_point_and_the_distance():
         user_tool(user, "hammer", "striking_face", "plane", "striking face", REGION)
 
 
-def test_no_points_marked_asks_for_twin_feature_points():
-    hammer = make_object("hammer")
-    with pytest.raises(ConfigError, match=r"add twin.feature_points: a few \[x, y, z\] points on the striking face"):
-        user_tool(_user(hammer, np.zeros((0, 3))), "hammer", "striking_face", "plane", "striking face", REGION)
+def test_no_points_marked_on_a_mesh_whose_feature_geometry_cannot_tell_asks_for_twin_feature_points():
+    mallet = trimesh.util.concatenate([trimesh.creation.box((0.02, 0.02, 0.25)),        # a handle along z and a
+                                       trimesh.creation.box((0.1, 0.03, 0.03)).apply_translation((0, 0, 0.14))])
+    user = UserTwinMesh(Mesh(mallet.vertices, mallet.faces, np.zeros(len(mallet.vertices), np.int64)),
+                        np.zeros((0, 3)), "mallet.stl", "m")        # head with two equal faces across it
+    with pytest.raises(ConfigError, match=r"cannot tell the striking face \(plane\) on 'mallet.stl' .* about equally "
+                                          r"likely .* at \[-?0.05, .*Mark the right one with twin.feature_points"):
+        user_tool(user, "hammer", "striking_face", "plane", "striking face", REGION)
 
 
 def test_a_region_that_is_the_whole_mesh_leaves_no_feature_to_tell_apart():

@@ -21,6 +21,7 @@ from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import orthogonal_unit
 from twinframe.core.lazy import lazy_import
 from twinframe.tasks.mesh_io import UserTwinMesh
+from twinframe.tasks.models.offline.feature_finder import find_feature
 from twinframe.tasks.raycast import raycasting_scene
 from twinframe.tasks.shapes.catalog import FeatureGT, PartedMesh
 
@@ -58,10 +59,9 @@ def user_tool(user: UserTwinMesh, category: str, feature_key: str, feature_type:
     size = float(np.linalg.norm(np.ptp(v, axis=0)))
     _check_size(size, user)
     pts = np.asarray(user.feature_points, np.float64).reshape(-1, 3)
-    if len(pts) == 0:
-        raise ConfigError(f"twin: the mesh {user.source!r} has no feature marked; add twin.feature_points: a few "
-                          f"[x, y, z] points on the {feature_name} ({feature_type}), in the mesh file's "
-                          "coordinates and units, e.g. read off in MeshLab or Blender")
+    found_ring = None
+    if len(pts) == 0:         # none marked: found from the mesh's geometry by the feature's rule, or refused
+        pts, found_ring, _ = find_feature(tm, feature_key, feature_type, feature_name, user.source, _scale(user))
     scene = raycasting_scene(v, f)
     snapped, tri = _closest(scene, pts)
     offset = np.linalg.norm(snapped - pts, axis=1)
@@ -72,7 +72,7 @@ def user_tool(user: UserTwinMesh, category: str, feature_key: str, feature_type:
             f"{offset[worst] * 1000:.1f} mm from the surface of {user.source!r} (at most "
             f"stages.twin.max_point_offset_m = {settings.max_point_offset_m * 1000:.1f} mm); mark points on the "
             f"{feature_name}, in the mesh file's coordinates and units (twin.mesh_units: {user.units})")
-    ring = _marked_ring(scene, snapped) if feature_type == "plane" else None
+    ring = found_ring if found_ring is not None else _marked_ring(scene, snapped) if feature_type == "plane" else None
     region = _region(tm, snapped, tri, feature_type, settings, ring)
     if not region.any():
         raise ConfigError(f"twin.feature_points: the {len(pts)} points mark no face of {user.source!r}; "
