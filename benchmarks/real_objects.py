@@ -15,6 +15,12 @@ reported apart, because a refusal is what a robot can live with.
     python benchmarks/real_objects.py --captures 1 --categories mug,hammer --workers 2
     python benchmarks/real_objects.py --failures                   # list every miss and why
     python benchmarks/real_objects.py --data PATH/TO/real-dev      # the data kept somewhere else
+    python benchmarks/real_objects.py --captures 1 --user-twin     # twin.mesh without points, see below
+
+With --user-twin each run's twin is a user's twin mesh without marked points (`twin.mesh` alone, the feature
+found from the mesh's geometry): a DIFFERENT mesh of the same category, the next real-dev mesh annotated with the
+same feature (the procedural family exported to a file when there is no other). The RESULT line then also counts
+the runs refused because the twin's feature could not be chosen (`twin_refused`).
 
 Skips (exit 0, a RESULT line with cases=0) when ../shared/data/real-dev is absent.
 """
@@ -80,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--failures", action="store_true", help="list every missed case and why")
     ap.add_argument("--data", type=Path, default=REAL_DEV,
                     help="the real-dev folder (frames.json and the meshes; default ../shared/data/real-dev)")
+    ap.add_argument("--user-twin", action="store_true",
+                    help="twin each case with another mesh of its category as twin.mesh, no feature points")
     ap.add_argument("--json-out", type=Path, default=None, help="write every case's result to this JSON file")
     args = ap.parse_args(argv)
     frames_json = args.data / "frames.json"
@@ -93,7 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     entries = [e for e in entries if not wanted or e["category"] in wanted]
     store = args.store or Path(tempfile.mkdtemp(prefix="twinframe-real-objects-"))
     work = Path(tempfile.mkdtemp(prefix="twinframe-real-captures-"))
-    jobs = [(e, i, str(store), str(work), tuple(args.set)) for e in entries for i in range(args.captures)]
+    twins = {e["id"]: _twin_mesh(e, entries, work) for e in entries} if args.user_twin else {}
+    jobs = [(e, i, str(store), str(work), tuple(args.set), twins.get(e["id"])) for e in entries
+            for i in range(args.captures)]
     t0 = time.time()
     try:
         with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
@@ -123,8 +133,31 @@ def main(argv: list[str] | None = None) -> int:
     print(f"RESULT real_objects success={s['success']:.4f} worst_category={worst} "
           f"position_median_m={s['pos_med']:.5f} angle_median_deg={s['ang_med']:.3f} "
           f"seconds_median={s['sec_med']:.3f} cases={len(results)} wrong_refused={cf['wrong_refused']:.4f} "
-          f"right_kept={cf['right_kept']:.4f}")
+          f"right_kept={cf['right_kept']:.4f}" + (f" twin_refused={_twin_refused(results)}" if args.user_twin else ""))
     return 0
+
+
+def _twin_mesh(entry: dict, entries: list[dict], work: Path) -> tuple[str, str]:
+    """(path of a PLY in metres, what it is): the next other mesh of the entry's category annotated with the same
+    feature, or the category's procedural family exported when there is none."""
+    import trimesh
+
+    key = feature_key(entry)
+    same = [e for e in entries if e["category"] == entry["category"] and feature_key(e) == key]
+    others = [e for e in same if e["local_path"] != entry["local_path"]]
+    path = work / f"twin_of_{entry['id']}.ply"
+    if others:
+        twin = others[(same.index(entry)) % len(others)]
+        load_mesh(twin).export(path)
+        return str(path), twin["id"]
+    from twinframe.tasks.shapes.catalog import make_object
+    obj = make_object(entry["category"])
+    trimesh.Trimesh(obj.vertices, obj.faces).export(path)
+    return str(path), f"procedural {entry['category']}"
+
+
+def _twin_refused(results: list[dict]) -> int:
+    return sum(1 for r in results if r["error"].startswith("ConfigError: twin"))
 
 
 def load_mesh(entry: dict):
@@ -186,7 +219,7 @@ def make_capture(entry: dict, index: int):
 
 def run_case(job) -> dict:
     """Capture, run the CLI on it, and compare the frame it returns with the annotation."""
-    entry, index, store, work, overrides = job
+    entry, index, store, work, overrides, twin = job
     from twinframe.flows.cli.capture import write_cloud
 
     requests = REQUESTS.get((entry["category"], feature_key(entry)), [entry["task"]])
@@ -195,8 +228,10 @@ def run_case(job) -> dict:
     stem = Path(work) / f"{entry['id']}_{index}"
     write_cloud(points, stem.with_suffix(".ply"))
     config = stem.with_suffix(".yaml")
-    config.write_text(json.dumps({"flow": "feature", "task": request,
-                                  "real_object": {"point_cloud": str(stem.with_suffix(".ply"))}}))
+    run_config = {"flow": "feature", "task": request, "real_object": {"point_cloud": str(stem.with_suffix(".ply"))}}
+    if twin is not None:
+        run_config["twin"] = {"mesh": twin[0]}
+    config.write_text(json.dumps(run_config))
     cmd = [str(_twinframe()), "run", str(config), "--json", "--quiet", "--store", store]
     for o in overrides:
         cmd += ["--set", o]

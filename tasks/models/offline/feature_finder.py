@@ -57,13 +57,15 @@ class Candidate:
     what: str
     ring: tuple[np.ndarray, np.ndarray, float] | None = None
     extra: dict = field(default_factory=dict)
+    support: tuple[np.ndarray, np.ndarray] | None = None     # a face it stands on: (footprint centre, outward normal)
 
 
 def find_feature(tm, feature_key: str, feature_type: str, feature_name: str, source: str, scale: float,
-                 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, float] | None, str]:
-    """(marked points (K, 3) on the surface, the rim circle for an opening or None, why) for the task's feature on
-    `tm` (a trimesh in metres, normals fixed). Raises ConfigError when no candidate is found or two are about as
-    likely, listing the candidates' centres in the mesh file's units (`scale`: metres per file unit)."""
+                 ) -> Candidate:
+    """The chosen candidate for the task's feature on `tm` (a trimesh in metres, normals fixed): its marked points
+    (K, 3) on the surface, the rim circle for an opening, the support plane for a face it stands on, and `what`
+    (why it was chosen). Raises ConfigError when no candidate is found or two are about as likely, listing the
+    candidates' centres in the mesh file's units (`scale`: metres per file unit)."""
     role = ROLES.get(feature_key, TYPE_ROLES.get(feature_type, "flat"))
     g = _Geometry(tm)
     cands = sorted(_RULES[role](g), key=lambda c: -c.score)
@@ -81,8 +83,9 @@ def find_feature(tm, feature_key: str, feature_type: str, feature_name: str, sou
                           "file's coordinates and units")
     best = cands[0]
     runner = f"; next {cands[1].what} scored {cands[1].score:.3g}" if len(cands) > 1 else ""
-    return best.points, best.ring, f"{best.what} at {np.round(best.centre / scale, 4).tolist()}, score " \
-                                   f"{best.score:.3g} ({RULE_WORDS[role]}){runner}"
+    best.what = f"{best.what} at {np.round(best.centre / scale, 4).tolist()}, score {best.score:.3g} " \
+                f"({RULE_WORDS[role]}){runner}"
+    return best
 
 
 RULE_WORDS = {
@@ -275,7 +278,8 @@ def _rule_support(g: _Geometry) -> list[Candidate]:
         if len(on) < 3:
             continue
         pts = on[np.linspace(0, len(on) - 1, min(len(on), 60)).astype(int)]      # all round a foot ring
-        out.append(Candidate(pts, s["centroid"], s["area"] * s["covered"], "the face it stands on"))
+        out.append(Candidate(pts, s["centroid"], s["area"] * s["covered"], "the face it stands on",
+                             support=(s["centroid"], s["normal"])))
     return out
 
 

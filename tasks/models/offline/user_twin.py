@@ -1,6 +1,6 @@
-"""A user's twin mesh as a parted tool: the faces near the marked feature points become the feature part, with its
-frame by the feature-type conventions of docs/design.md, so the procedural twin can pose and render it like a
-built-in family.
+"""A user's twin mesh as a parted tool: the faces near the marked (or, with none marked, found) feature points become
+the feature part, with its frame by the feature-type conventions of docs/design.md, so the procedural twin can pose
+and render it like a built-in family.
 
 The feature frame, in the mesh's own coordinates:
 - plane: the flat region the points lie on (grown over neighbouring faces that keep its normal); origin at the
@@ -21,7 +21,7 @@ from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import orthogonal_unit
 from twinframe.core.lazy import lazy_import
 from twinframe.tasks.mesh_io import UserTwinMesh
-from twinframe.tasks.models.offline.feature_finder import find_feature
+from twinframe.tasks.models.offline.feature_finder import ROLES, find_feature
 from twinframe.tasks.raycast import raycasting_scene
 from twinframe.tasks.shapes.catalog import FeatureGT, PartedMesh
 
@@ -31,6 +31,7 @@ spatial = lazy_import("scipy.spatial")
 
 BODY, FEATURE = "user_body", "user_feature"      # part names; their colours are in procedural.PART_COLOURS
 MIN_SIZE_M, MAX_SIZE_M = 0.01, 3.0               # a hand tool's diagonal lies between these
+FOOT_FRAC = 0.05                                 # a support face's part: its foot up to this much of the size
 
 
 @dataclass(frozen=True)
@@ -46,10 +47,15 @@ def user_tool(user: UserTwinMesh, category: str, feature_key: str, feature_type:
               settings: RegionSettings) -> PartedMesh:
     """The user's mesh as a PartedMesh of two parts (body 0, feature 1) with the feature's FeatureGT.
 
+    With no points marked, feature_finder proposes them from the mesh's geometry by the feature's rule.
     Raises ConfigError naming the twin.* field and what to do: a mesh of implausible size (wrong units), no
-    points marked, points off the surface, a region that is empty or the whole mesh."""
+    points marked and a feature the geometry cannot decide, points off the surface, a region that is empty or the
+    whole mesh."""
     v = np.asarray(user.mesh.vertices, np.float64)
     f = np.asarray(user.mesh.faces, np.int64)
+    if ROLES.get(feature_key) == "support":   # the foot round it must be faces of its own (see _with_foot)
+        v, f = trimesh.remesh.subdivide_to_size(v, f, FOOT_FRAC * float(np.linalg.norm(np.ptp(v, axis=0))) / 2,
+                                                max_iter=6)
     tm = trimesh.Trimesh(v, f, process=False)
     keep = tm.area_faces > 0
     if not keep.all():                                  # zero-area triangles have no normal: drop them
@@ -59,9 +65,11 @@ def user_tool(user: UserTwinMesh, category: str, feature_key: str, feature_type:
     size = float(np.linalg.norm(np.ptp(v, axis=0)))
     _check_size(size, user)
     pts = np.asarray(user.feature_points, np.float64).reshape(-1, 3)
-    found_ring = None
+    found = None
     if len(pts) == 0:         # none marked: found from the mesh's geometry by the feature's rule, or refused
-        pts, found_ring, _ = find_feature(tm, feature_key, feature_type, feature_name, user.source, _scale(user))
+        found = find_feature(tm, feature_key, feature_type, feature_name, user.source, _scale(user))
+        pts = found.points
+    found_ring = found.ring if found is not None else None
     scene = raycasting_scene(v, f)
     snapped, tri = _closest(scene, pts)
     offset = np.linalg.norm(snapped - pts, axis=1)
@@ -82,7 +90,27 @@ def user_tool(user: UserTwinMesh, category: str, feature_key: str, feature_type:
                           f"{user.source!r}, so nothing is left to tell the {feature_name} from the rest; mark "
                           f"only the {feature_name}, or lower stages.twin.feature_radius_m")
     feature2object, extent = _feature_frame(tm, scene, region, snapped, feature_type, size, ring)
+    if found is not None and found.support is not None:     # the footprint on the support plane, by convention
+        origin, z = found.support
+        areas = tm.area_faces
+        body_centre = (tm.triangles_center * areas[:, None]).sum(0) / areas.sum()
+        feature2object = _frame(origin, z, _away(origin, body_centre, z, tm.triangles_center[region]))
+    if ROLES.get(feature_key) == "support":
+        region = _with_foot(tm, region, feature2object, size)
     return _parted(category, v, f, region, FeatureGT(feature_key, feature_type, 1, feature2object, extent))
+
+
+def _with_foot(tm, region: np.ndarray, feature2object: np.ndarray, size: float) -> np.ndarray:
+    """The face it stands on and the foot round it (the surface within FOOT_FRAC of the object's size above that
+    face, inside its footprint), as the families' base parts are: when it stands on the target, the face itself is
+    hidden from every camera and only the foot's side shows which part meets the target. The frame stays the
+    face's."""
+    d = tm.triangles_center - feature2object[:3, 3]
+    up = d @ -feature2object[:3, 2]
+    radial = np.linalg.norm(d - np.outer(d @ feature2object[:3, 2], feature2object[:3, 2]), axis=1)
+    reach = float(radial[region].max()) + FOOT_FRAC * size        # the footprint's outer radius, and a little
+    foot = (up >= -1e-4) & (up <= FOOT_FRAC * size) & (radial <= reach)
+    return region | foot
 
 
 def _check_size(size: float, user: UserTwinMesh) -> None:
