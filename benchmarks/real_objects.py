@@ -20,7 +20,9 @@ reported apart, because a refusal is what a robot can live with.
 With --user-twin each run's twin is a user's twin mesh without marked points (`twin.mesh` alone, the feature
 found from the mesh's geometry): a DIFFERENT mesh of the same category, the next real-dev mesh annotated with the
 same feature (the procedural family exported to a file when there is no other). The RESULT line then also counts
-the runs refused because the twin's feature could not be chosen (`twin_refused`).
+the runs refused because the twin's feature could not be chosen (`twin_refused`). --finder-only measures that choice
+alone: the feature found on each real-dev mesh itself, against its own annotation, in the mesh's coordinates (no
+capture, no flow; RESULT real_objects_finder).
 
 Skips (exit 0, a RESULT line with cases=0) when ../shared/data/real-dev is absent.
 """
@@ -88,6 +90,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="the real-dev folder (frames.json and the meshes; default ../shared/data/real-dev)")
     ap.add_argument("--user-twin", action="store_true",
                     help="twin each case with another mesh of its category as twin.mesh, no feature points")
+    ap.add_argument("--finder-only", action="store_true",
+                    help="only the feature found on each mesh without points, against its own annotation")
     ap.add_argument("--json-out", type=Path, default=None, help="write every case's result to this JSON file")
     args = ap.parse_args(argv)
     frames_json = args.data / "frames.json"
@@ -99,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     entries = [{**e, "_dir": str(args.data)} for e in json.loads(frames_json.read_text())]
     wanted = {c.strip() for c in args.categories.split(",") if c.strip()}
     entries = [e for e in entries if not wanted or e["category"] in wanted]
+    if args.finder_only:
+        return _finder_only(entries)
     store = args.store or Path(tempfile.mkdtemp(prefix="twinframe-real-objects-"))
     work = Path(tempfile.mkdtemp(prefix="twinframe-real-captures-"))
     twins = {e["id"]: _twin_mesh(e, entries, work) for e in entries} if args.user_twin else {}
@@ -154,6 +160,50 @@ def _twin_mesh(entry: dict, entries: list[dict], work: Path) -> tuple[str, str]:
     obj = make_object(entry["category"])
     trimesh.Trimesh(obj.vertices, obj.faces).export(path)
     return str(path), f"procedural {entry['category']}"
+
+
+def _finder_only(entries: list[dict]) -> int:
+    """The twin stage's choice of feature on each mesh with no points marked, judged in the mesh's coordinates."""
+    from twinframe.core.artifacts import Mesh
+    from twinframe.core.errors import ConfigError
+    from twinframe.tasks.mesh_io import UserTwinMesh
+    from twinframe.tasks.models.offline.user_twin import RegionSettings, user_tool
+    from twinframe.tasks.twin import TwinConfig
+
+    c = TwinConfig()
+    region = RegionSettings(c.max_point_offset_m, c.feature_radius_m, c.flat_angle_deg)
+    rows = []
+    for e in entries:
+        tm, key = load_mesh(e), feature_key(e)
+        v = np.asarray(tm.vertices)
+        user = UserTwinMesh(Mesh(v, np.asarray(tm.faces), np.zeros(len(v), np.int64)), np.zeros((0, 3)), e["id"], "m")
+        truths = [(frame_matrix(e["frame"]), max(0.005, 0.1 * e["feature_size_m"]))]
+        sizes = e.get("alt_feature_size_m") or []
+        truths += [(frame_matrix(a), max(0.005, 0.1 * (sizes[k] if k < len(sizes) else e["feature_size_m"])))
+                   for k, a in enumerate(e.get("alt_frames") or [])]
+        t = time.perf_counter()
+        try:
+            T = user_tool(user, e["category"], key, e["feature_type"], key, region).features[key].feature2object
+            right, pos, ang, _ = _judge({"origin": T[:3, 3], "z_axis": T[:3, 2], "feature_type": e["feature_type"]},
+                                        e, truths)
+            rows.append((e, "right" if right else "wrong", pos, ang, time.perf_counter() - t))
+        except ConfigError as exc:
+            rows.append((e, "refused", np.nan, np.nan, time.perf_counter() - t))
+            print(f"  refused {e['id']}: {str(exc)[:160]}")
+    print(f"{'category':12s} {'n':>3s} {'right':>5s} {'wrong':>5s} {'refus':>5s}")
+    for cat in sorted({e["category"] for e, *_ in rows}):
+        rs = [r for r in rows if r[0]["category"] == cat]
+        print(f"{cat:12s} {len(rs):3d} " + " ".join(f"{sum(r[1] == k for r in rs):5d}" for k in ("right", "wrong",
+                                                                                                  "refused")))
+    for e, verdict, pos, ang, _ in rows:
+        if verdict == "wrong":
+            print(f"  wrong {e['id']}: {pos * 1000:.1f} mm, {ang:.1f} deg")
+    n = max(len(rows), 1)
+    count = {k: sum(r[1] == k for r in rows) for k in ("right", "wrong", "refused")}
+    print(f"RESULT real_objects_finder success={count['right'] / n:.4f} wrong={count['wrong'] / n:.4f} "
+          f"refused={count['refused'] / n:.4f} cases={len(rows)} "
+          f"seconds_median={float(np.median([r[4] for r in rows])) if rows else float('nan'):.3f}")
+    return 0
 
 
 def _twin_refused(results: list[dict]) -> int:
