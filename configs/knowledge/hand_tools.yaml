@@ -1,4 +1,4 @@
-# Tasks done with the hand tools that grip: an open-end wrench on a nut, pliers on a wire.
+# Tasks done with the hand tools that grip or cut: an open-end wrench on a nut, pliers on a wire, scissors on a string.
 tasks:
   - id: wrench_tighten
     tool: wrench
@@ -37,6 +37,25 @@ tasks:
       from the side, the jaws clearly visible. Use a plain white background to isolate the pliers, the wire
       and the jaw tips.
     detection_query: Where is 'the part of the pliers which touches the wire' in the image?
+  - id: scissors_cut
+    tool: scissors
+    target: wire
+    action: snipping
+    feature: cutting edge of the lower blade
+    feature_key: blade_edge
+    feature_type: edge
+    examples:
+      - cut the string with scissors
+      - snip this thread with the scissors
+      - trim the ribbon with scissors
+      - cut the twine
+      - snip the string
+      - cut the paper with scissors
+    image_prompt: >-
+      Show only a pair of open scissors and a piece of string. The string lies in the V between the open blades,
+      against the cutting edge of the lower blade, seen from the side and above, the blades clearly visible. Use a
+      plain white background to isolate the scissors, the string and the cutting edge.
+    detection_query: Where is 'the scissors blade edge that the string rests on' in the image?
 # The verbs of turning (tighten, loosen, undo) are the screwdriver's "screwing" concept (tools.yaml): what
 # tells the wrench's task apart is the nut or the wrench named.
 synonyms:
@@ -44,4 +63,6 @@ synonyms:
   pliers: [pliers, pincers, needle nose pliers]
   nut: [nut, hex nut, nuts, wheel nut]
   gripping: [grip, hold, pinch, bend, pull, clamp]
-  wire: [wire, cable, pin, wires]
+  wire: [wire, cable, pin, wires, string, thread, twine, ribbon, yarn, paper]
+  scissors: [scissors, shears, snips]
+  snipping: [snip, trim, cut off]

@@ -27,7 +27,8 @@ from twinframe.tasks.shapes.tools import TOOL_BUILDERS, TOOL_PARAMS
 trimesh = lazy_import("trimesh")    # loaded on first use
 
 TOOL_CATEGORIES = ("hammer", "mug", "screwdriver", "knife", "spatula", "salt_shaker", "power_drill",
-                   "bowl", "cup", "glass", "pitcher", "spoon", "ladle", "frying_pan", "plate", "wrench", "pliers")
+                   "bowl", "cup", "glass", "pitcher", "spoon", "ladle", "frying_pan", "plate", "wrench", "pliers",
+                   "scissors")
 TARGET_CATEGORIES = ("nail", "table", "bottle", "bowl", "screw", "bread", "pancake", "plate", "wood_board", "egg",
                      "nut", "wire")
 

@@ -1,11 +1,14 @@
-"""Builders of the hand tools that grip (an open-end wrench, pliers) and the targets they work on (a nut on its
-bolt, a wire), with named parts and labelled task features. Frames follow docs/design.md, Frame conventions:
+"""Builders of the hand tools that grip or cut (an open-end wrench, pliers, scissors) and the targets they work on (a
+nut on its bolt, a wire or string), with named parts and labelled task features. Frames follow docs/design.md, Frame conventions:
 
 - wrench `head_face` (plane): the flat face of the open-end head around the jaw opening; origin at the face's
   centre of area, z along the bolt axis out of the face, x from the handle towards the opening. A second frame,
   `jaw_opening`, marks where the nut's axis passes (the opening's centre on that face); the scene poses by it.
 - pliers `jaw_tips` (vertex): the point where the closed jaws end, z along the pliers from the pivot out
   through the tips, x across the jaws (the way they open).
+- scissors `blade_edge` (edge): the cutting edge of the lower blade of open scissors, the side that faces the upper
+  blade (what a string or paper rests on in the V between the blades); as any edge: origin the edge point at half
+  its length, x from the pivot towards the tip, z in the blades' plane from the blade's back towards its edge.
 """
 from __future__ import annotations
 
@@ -18,6 +21,8 @@ HAND_TOOL_PARAMS: dict[str, dict[str, float]] = {
                    head_angle_deg=15.0),
     "pliers": dict(handle_length=0.12, handle_spread=0.045, handle_radius=0.0055, pivot_radius=0.0095,
                    jaw_length=0.055, jaw_width=0.018, jaw_thickness=0.0095, tip_width=0.004),
+    "scissors": dict(blade_length=0.1, blade_width=0.016, blade_thickness=0.0022, bevel_width=0.003,
+                     open_deg=28.0, pivot_radius=0.0045, handle_length=0.07, loop_radius=0.014, loop_wire=0.0035),
 }
 HAND_TARGET_PARAMS: dict[str, dict[str, float]] = {
     "nut": dict(across_flats=0.013, height=0.0065, bolt_radius=0.004, bolt_length=0.04),
@@ -26,6 +31,7 @@ HAND_TARGET_PARAMS: dict[str, dict[str, float]] = {
 HAND_TOOL_SPREAD: dict[str, dict[str, float]] = {
     "wrench": dict(handle_length=1.5, head_angle_deg=1.0, opening=0.4),
     "pliers": dict(handle_length=1.2, jaw_length=1.2, handle_spread=1.0),
+    "scissors": dict(blade_length=1.3, blade_width=1.0, open_deg=0.6, loop_radius=1.0),
 }
 
 
@@ -87,6 +93,47 @@ def pliers(p: dict[str, float], parts: Parts) -> None:
     parts.feature("jaw_tips", "vertex", "jaw", frame((x_tip, 0, 0), (1, 0, 0), (0, 1, 0)), 0.0)
 
 
+def scissors(p: dict[str, float], parts: Parts) -> None:
+    """Open scissors lying in the xy plane, the pivot at the origin: the lower blade along +x (z from -t to 0) with
+    its cutting edge on its +y side, the upper blade (z from 0 to t) turned open by open_deg about the pivot, its edge
+    facing the lower one, and a finger loop behind each blade on -x."""
+    L, w, t, bev = p["blade_length"], p["blade_width"], p["blade_thickness"], p["bevel_width"]
+    thin = 0.0001                                                  # half thickness at the very edge
+    x0 = p["pivot_radius"]                                         # the cutting edge starts at the pivot's rim
+
+    def blade(z0: float, side: float, turn: float, L: float) -> tuple:
+        """(edge strip, body) of one blade: its edge on the `side` (+-y) of its own axis, before turning."""
+        c, s_ = np.cos(turn), np.sin(turn)
+        rot = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1.0]])
+        zc = z0 + t / 2
+        edge = [(x, side * y, zc + sz * h) for x, y, h in ((x0, 0.0, thin), (L, 0.0, thin),
+                                                          (x0, -bev, t / 2), (L - 0.1 * L, -bev, t / 2))
+                for sz in (-1, 1)]
+        body = [(x, side * y, zc + sz * t / 2) for x, y in ((x0, -bev), (L - 0.1 * L, -bev), (0.0, -w),
+                                                            (0.85 * L, -0.35 * w)) for sz in (-1, 1)]
+        return hull(np.asarray(edge) @ rot.T), hull(np.asarray(body) @ rot.T), rot
+
+    # as most scissors are, the two halves differ (what tells the blade of the convention from the other): the
+    # lower blade is the longer, pointed one with the large finger loop, the upper one shorter with the thumb loop
+    lower_edge, lower_body, _ = blade(-t, 1.0, 0.0, L)
+    upper_edge, upper_body, rot_up = blade(0.0, -1.0, np.radians(p["open_deg"]), 0.8 * L)
+    parts.add("edge", lower_edge)
+    parts.add("blade", lower_body)
+    parts.add("upper_blade", upper_edge)
+    parts.add("upper_blade", upper_body)
+    parts.add("pivot", cylinder_between((0, 0, -t - 0.0008), (0, 0, t + 0.0008), p["pivot_radius"], 20))
+    hl, r = p["handle_length"], p["loop_wire"]
+    for side, z0, rot, k in ((-1.0, -t / 2, np.eye(3), 1.3), (1.0, t / 2, rot_up, 0.75)):
+        R = k * p["loop_radius"]
+        centre = np.array([-hl, side * 0.6 * R, z0])
+        ang = np.linspace(0, 2 * np.pi, 25)
+        loop = centre + np.stack([R * np.cos(ang), 0.75 * R * np.sin(ang), np.zeros_like(ang)], 1)
+        shank = np.linspace([0.0, side * 0.3 * w, z0], centre + [R, 0, 0], 8)
+        parts.add("handle", tube(loop[:-1] @ rot.T, r, 10))
+        parts.add("handle", tube(shank @ rot.T, 0.8 * r, 10))
+    parts.feature("blade_edge", "edge", "edge", frame(((x0 + L) / 2, 0, -t / 2), (0, 1, 0), (1, 0, 0)), L - x0)
+
+
 def nut(p: dict[str, float], parts: Parts) -> None:
     """A hex nut on a bolt standing along +z: the nut from z = 0 to `height`, flats facing +-y."""
     s, h, br, bl = p["across_flats"], p["height"], p["bolt_radius"], p["bolt_length"]
@@ -104,5 +151,5 @@ def wire(p: dict[str, float], parts: Parts) -> None:
     parts.feature("grip", "vertex", "wire", frame((-r, 0, 2 * L / 3), (-1, 0, 0), (0, 0, 1)), 0.0)
 
 
-HAND_TOOL_BUILDERS = {"wrench": wrench, "pliers": pliers}
+HAND_TOOL_BUILDERS = {"wrench": wrench, "pliers": pliers, "scissors": scissors}
 HAND_TARGET_BUILDERS = {"nut": nut, "wire": wire}

@@ -17,7 +17,8 @@ TOOL_FEATURES = {"hammer": ["striking_face"], "mug": ["bottom", "opening"], "scr
                  "power_drill": ["chuck_tip"], "bowl": ["bottom", "opening"], "cup": ["bottom", "opening"],
                  "glass": ["bottom", "opening"], "pitcher": ["spout"], "spoon": ["scoop"], "ladle": ["scoop"],
                  "frying_pan": ["cooking_surface"], "plate": ["serving_surface", "top"],
-                 "wrench": ["head_face", "jaw_opening"], "pliers": ["jaw_tips"]}
+                 "wrench": ["head_face", "jaw_opening"], "pliers": ["jaw_tips"],
+                 "scissors": ["blade_edge"]}
 # feature origins that sit in the air by convention: a rim circle's centre, a wrench's opening (its head disc's
 # centre) and the centre of area of the head's face round it, which falls in the opening too
 AIR_ORIGINS = {"opening", "scoop", "jaw_opening", "head_face"}

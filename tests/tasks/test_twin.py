@@ -17,7 +17,7 @@ from twinframe.tasks.twin import TwinConfig, make_twins
 FEATURE_TYPES = {"striking_face": "plane", "bottom": "plane", "opening": "plane", "tip": "vertex",
                  "cutting_edge": "edge", "blade": "plane", "dispensing_top": "plane", "chuck_tip": "vertex",
                  "spout": "vertex", "scoop": "plane", "cooking_surface": "plane", "serving_surface": "plane",
-                 "head_face": "plane", "jaw_tips": "vertex"}
+                 "head_face": "plane", "jaw_tips": "vertex", "blade_edge": "edge"}
 CONTACT = {"nail", "table", "screw", "bread", "pancake", "wood_board", "egg", "wire"}   # relations where the feature touches
 
 

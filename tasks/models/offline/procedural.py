@@ -63,6 +63,8 @@ TOOL_COLOURS: dict[str, dict[str, tuple[float, float, float]]] = {
     "power_drill": {"body": (0.95, 0.75, 0.10)},
     "wrench": {"handle": (0.30, 0.32, 0.36), "head": (0.80, 0.82, 0.85)},
     "pliers": {"grip": (0.80, 0.15, 0.12)},
+    "scissors": {"edge": (0.78, 0.79, 0.81), "blade": (0.60, 0.62, 0.66), "upper_blade": (0.60, 0.62, 0.66),
+                 "handle": (0.12, 0.32, 0.70)},
 }
 _VIEW_OFFSETS = np.array([-0.5, -1 / 6, 1 / 6, 0.5])     # times azimuth_spread_deg
 

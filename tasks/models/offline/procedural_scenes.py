@@ -220,6 +220,14 @@ def _pliers_wire(tool, target, gap):
     return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (0, 1, 0))
 
 
+def _scissors_wire(tool, target, gap):
+    """The lower blade's edge against the string's side in the V between the blades, the blades level (their plane
+    across the string), pointing at it (+X) as the pliers do."""
+    t2s = np.eye(4)
+    a = _anchor(target, "grip", t2s)
+    return t2s, frame(a[:3, 3] + gap * a[:3, 2], -a[:3, 2], (0, 1, 0))
+
+
 def _feature_on_target(tool, target, gap):
     """The tool's feature pressed down on the target's upward face (its anchor that faces up most, else the top of
     its box), the body rising away from it: how a tool meets the thing it works on, as the hammer meets the nail."""
@@ -273,5 +281,6 @@ RELATIONS: dict[tuple[str, str, str], Relation] = {
         Relation("plate", "egg", "serving_surface", _on_food, 50.0, -90.0, 0.7, 0.2),
         Relation("wrench", "nut", "head_face", _wrench_nut, 45.0, -90.0, 0.4, 0.25),
         Relation("pliers", "wire", "jaw_tips", _pliers_wire, 25.0, -90.0, 0.35, 0.3),
+        Relation("scissors", "wire", "blade_edge", _scissors_wire, 35.0, -90.0, 0.4, 0.3),
     )
 }
