@@ -21,7 +21,7 @@ HAND_TOOL_PARAMS: dict[str, dict[str, float]] = {
                    head_angle_deg=15.0),
     "pliers": dict(handle_length=0.12, handle_spread=0.045, handle_radius=0.0055, pivot_radius=0.0095,
                    jaw_length=0.055, jaw_width=0.018, jaw_thickness=0.0095, tip_width=0.004),
-    "scissors": dict(blade_length=0.1, blade_width=0.016, blade_thickness=0.0022, bevel_width=0.003,
+    "scissors": dict(blade_length=0.1, blade_width=0.016, blade_thickness=0.0022, bevel_width=0.008,
                      open_deg=28.0, pivot_radius=0.0045, handle_length=0.07, loop_radius=0.014, loop_wire=0.0035),
 }
 HAND_TARGET_PARAMS: dict[str, dict[str, float]] = {
