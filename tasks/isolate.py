@@ -43,6 +43,9 @@ class IsolateConfig(BaseModel):
     min_object_share: float = Field(0.01, gt=0.0, lt=1.0)  # ... and so are clusters with fewer of the points above
     min_match: float = Field(0.25, ge=0.0, le=1.0)    # best match below this: the tool is not in view (error)
     ambiguity_ratio: float = Field(0.8, gt=0.0, le=1.0)  # runner-up at or above this share of the best: error
+    clear_floor: float = Field(0.2, ge=0.0, le=1.0)   # a best below min_match but above this is in view when ...
+    clear_fit: float = Field(0.5, ge=0.0, le=1.0)     # ... the twin itself fits it this well (before the priors) ...
+    clear_ratio: float = Field(0.5, gt=0.0, le=1.0)   # ... and the runner-up scores below this share of it
     n_registered: int = Field(6, ge=0)               # candidates checked by a quick registration of the twin
     shape_weight: float = Field(0.1, ge=0.0)         # exponent of the footprint-and-height match in the score
     scale_free: float = Field(1.1, ge=1.0)           # registration scales within this factor of 1 cost nothing ...
@@ -334,7 +337,7 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane)
     ranked = sorted(range(len(clusters)), key=lambda i: -clusters[i]["score"])
     best = ranked[0]
     top = clusters[best]["score"]
-    if top < cfg.min_match:
+    if top < cfg.min_match and not _clearly_best(clusters, ranked, cfg):
         whole = (fitter if cfg.n_registered > 0 else _QuickFit(twin, cfg)).fit(work)[0]
         if whole >= cfg.min_match:            # the "plane" is a face of the object itself (a drill's flank)
             raise _WholeObject(f"no object on the plane matches the twin (best {top:.2f}) but the whole cloud does "
@@ -351,6 +354,18 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane)
                             f"real_object.pick: {{point: [x, y, z]}} (a point on the tool, cloud coordinates) or "
                             f"{{box: [u0, v0, u1, v1]}} (pixels), or largest | nearest")
     return best, "shape match to the twin"
+
+
+def _clearly_best(clusters: list[dict], ranked: list[int], cfg: IsolateConfig) -> bool:
+    """True when the best candidate, though its score is below min_match, is the tool in view: the twin itself fits
+    it well (fit_score >= clear_fit: the score is low only through the size and footprint priors, as for a make
+    much smaller or larger than the twin) and nothing else comes near it (runner-up below clear_ratio of it). A
+    relative floor: an absent tool leaves neighbours that fit the twin poorly or about equally, never one clear
+    winner that the twin fits."""
+    best = clusters[ranked[0]]
+    if best["score"] < cfg.clear_floor or best.get("fit_score", 0.0) < cfg.clear_fit:
+        return False
+    return len(ranked) == 1 or clusters[ranked[1]]["score"] < cfg.clear_ratio * best["score"]
 
 
 def _score(c: dict, fitted: tuple[float, float], cfg: IsolateConfig) -> None:

@@ -220,3 +220,17 @@ def test_an_object_split_in_two_is_joined_again():
     u = np.rint(K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2]).astype(int)
     v = np.rint(K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2]).astype(int)
     assert np.mean(sc.part[v, u] == 1) > 0.97 and np.sum(sc.part[v, u] == 1) > 0.85 * (part[~gap] == 1).sum()
+
+
+def test_a_low_score_is_in_view_only_when_the_twin_fits_it_and_nothing_comes_near():
+    """The relative floor: a make much smaller than the twin scores under min_match through the size prior alone;
+    it is the tool when the twin itself fits it well and the runner-up is far behind, never otherwise."""
+    from twinframe.tasks.isolate import _clearly_best
+
+    def cands(*scored):
+        return [{"score": s, "fit_score": f} for s, f in scored]
+
+    assert _clearly_best(cands((0.24, 0.74), (0.04, 0.15)), [0, 1], CFG)
+    assert not _clearly_best(cands((0.24, 0.74), (0.15, 0.60)), [0, 1], CFG)      # a neighbour comes near it
+    assert not _clearly_best(cands((0.24, 0.40), (0.02, 0.10)), [0, 1], CFG)      # the twin fits it poorly
+    assert not _clearly_best(cands((0.15, 0.85), (0.01, 0.10)), [0, 1], CFG)      # below the relative floor too
