@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from twinframe.core.artifacts import FeatureFrame, TwinFeature
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
+from twinframe.tasks.frame_axis import revolution_axis
 from twinframe.tasks.frame_rim import refit_hollow, refit_rim
 
 FEATURE_TYPES = ("plane", "edge", "vertex")
@@ -39,6 +40,8 @@ class FrameConfig(BaseModel):
     vertex_window_m: float = Field(0.06, gt=0.0)          # vertex: ... and this far along it either way
     handle_cue: bool = True                               # edge: the spine is the blade's side in line with the handle
     rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
+    axis_refit: bool = True                               # plane on a vessel's axis: the real axis turns a tilted prior
+    axis_turn_deg: float = Field(7.5, gt=0.0, le=90.0)    # ... when it lies farther than this from the prior's z
     refit: bool = True                                    # False: report the registration's prior frame
 
 
@@ -68,6 +71,14 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)[labels]
     fit_quality = float(np.clip(reg.fitness, 0.0, 1.0))
     extent = float(reg.feature_extent_m)
+    every_nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)
+    axis = None
+    if cfg.refit and cfg.axis_refit and feature_type == "plane" and getattr(reg, "feature_axial", False):
+        turned = _turn_to_axis(every, every_nrm, prior, extent, cfg, float(getattr(reg, "feature_ring_m", 0.0)) > 0)
+        if turned is not None:          # the registration's tilt undone: the feature's points are found again
+            prior, axis, face = turned
+            if face is not None:
+                pts, nrm = every[face], every_nrm[face]
     ring = float(getattr(reg, "feature_ring_m", 0.0))
     rim = None
     if cfg.refit and cfg.rim_refit and feature_type == "plane":
@@ -83,10 +94,12 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         residual, n_used, extent = rim.residual_m, len(rim.points), 2.0 * rim.radius_m
         agree = 1.0 if rim.arc_share >= 0.5 else 0.8           # half a circle or more fixes its centre well
     elif feature_type == "plane":
-        every_nrm = None if cloud.normals is None else np.asarray(cloud.normals, np.float64)
-        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, getattr(reg, "patch_seen_share", (1.0, 1.0)), cfg,
-                                                        every, every_nrm)
+        seen = getattr(reg, "patch_seen_share", (1.0, 1.0)) if axis is None else (1.0, 1.0)
+        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, seen, cfg, every, every_nrm)
         extent = extent_fit or extent
+        if axis is not None:            # a vessel's bottom is centred on its axis, whatever part of it is seen
+            T = T.copy()
+            T[:3, 3] = _on_line(axis.point, axis.direction, T[:3, 3], T[:3, 2])
     elif feature_type == "edge":
         T, residual, agree, n_used, extent_fit = _edge(pts, every, prior, extent, cfg)
         if agree >= 1.0 and n_used >= cfg.min_points:        # again along the line found: a prior askew of the
@@ -185,6 +198,46 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
     origin = origin + z * layer
     residual = float(np.sqrt(np.mean(((inl - origin) @ z) ** 2)))
     return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(inl), extent
+
+
+def _turn_to_axis(every, normals, prior, extent, cfg, rim: bool):
+    """(prior turned onto the real vessel's axis, the Axis, which real points are the feature (N,) bool) when
+    the real points' axis of revolution lies more than axis_turn_deg from the prior's z (a twin of other
+    proportions registered askew) and within 60 deg of it; else None. A face's points (a bottom) are the
+    real points at the extreme end along the axis, within the feature's size of it, its origin there; a
+    rim (rim True: an opening, refit from its top anyway) keeps the prior's level, its points None."""
+    if normals is None:
+        return None
+    axis = revolution_axis(every, normals, cfg.plane_inlier_m)
+    if axis is None or not axis.pinned():
+        return None
+    z0, o0 = prior[:3, 2], prior[:3, 3]
+    a = axis.direction if axis.direction @ z0 >= 0 else -axis.direction
+    turn = _angle(a, z0)
+    if not cfg.axis_turn_deg < turn <= 60.0:
+        return None
+    rel = every - axis.point
+    t = rel @ a
+    lateral = np.linalg.norm(rel - np.outer(t, a), axis=1)
+    near = lateral < 0.6 * max(extent, 0.01)
+    if near.sum() < cfg.min_points:
+        return None
+    t_end = float(np.percentile(t[near], 99.5))
+    face = near & (t > t_end - max(3.0 * cfg.plane_inlier_m, 0.1 * extent))
+    if face.sum() < cfg.min_points:
+        return None
+    if rim:
+        origin, face = axis.point + a * float((o0 - axis.point) @ a), None
+    else:
+        origin = axis.point + a * t_end
+    T = frame_from_axes(origin, a, orthogonal_unit(prior[:3, 0], a), z_is_unit=True)
+    return T, axis, face
+
+
+def _on_line(p: np.ndarray, d: np.ndarray, q: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Where the line through p along d meets the plane through q with normal n (q itself when parallel)."""
+    den = float(d @ n)
+    return q if abs(den) < 1e-6 else p + d * float((q - p) @ n) / den
 
 
 def _grow_face(face: np.ndarray, every: np.ndarray, normals: np.ndarray, z: np.ndarray, c: np.ndarray,

@@ -58,14 +58,33 @@ def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndar
     fine = two_sided_icp(finalists, twin_f, tw.scene, cloud_f, list(np.geomspace(6.0 * vox, 1.2 * vox, 8)))
     fine_score = soft_agreement(fine, twin_f, tw.scene, cloud_f, 0.8 * vox)
     seen = feature_visibility(fine, tw)
-    best = int(np.argmax(fine_score * (1.0 + cfg.feature_view_prior * seen)))
+    ranked = fine_score * (1.0 + cfg.feature_view_prior * seen)
+    best = int(np.argmax(ranked))
+    rival = rival_share(fine, ranked, best, feature2twin, extent_twin)
     diag.append({"step": "fine", "finalists": int(len(fine.s)), "scores": [float(x) for x in fine_score],
                  "feature_seen": [float(x) for x in seen], "chosen": best,
-                 "scale": float(fine.s[best])})
+                 "scale": float(fine.s[best]), "rival_share": rival})
     global_pose = fine.take(best)
     if not cfg.local_refine:
         return global_pose, global_pose.matrices()[0]
     return global_pose, _local_refine(global_pose, tw, prepared, feature2twin, extent_twin, vox, cfg, diag)
+
+
+def rival_share(poses: Poses, ranked: np.ndarray, best: int, feature2twin: np.ndarray, extent_twin: float,
+                min_offset_m: float = 0.005, min_turn_deg: float = 10.0) -> float:
+    """The best score of a pose that puts the feature elsewhere, as a share of the chosen pose's score (0 when
+    every pose near the best agrees on the feature). A pose that scores about as well with the feature in
+    another place (the other end of a drill, a cup upside down) leaves the choice a coin toss: the frame
+    stage's confidence falls with this share. Poses that differ only by a turn about the feature's own
+    axis (a round bottom, a rim) put the feature in the same place and are no rivals."""
+    T = poses.matrices()
+    o = T[:, :3, :3] @ feature2twin[:3, 3] + T[:, :3, 3]
+    z = poses.R @ feature2twin[:3, 2]
+    reach = max(min_offset_m, 0.15 * extent_twin * float(poses.s[best]))
+    apart = (np.linalg.norm(o - o[best], axis=1) > reach) | (z @ z[best] < np.cos(np.radians(min_turn_deg)))
+    if not apart.any() or ranked[best] <= 0:
+        return 0.0
+    return float(np.clip(ranked[apart].max() / ranked[best], 0.0, 1.0))
 
 
 def feature_visibility(poses: Poses, tw: TwinSample) -> np.ndarray:

@@ -19,9 +19,10 @@ from twinframe.core import codec
 from twinframe.core.artifacts import Artifact, FeatureType, PointCloud, TwinFeature, register_type
 from twinframe.core.errors import PipelineError
 from twinframe.core.geometry import frame_from_axes
+from twinframe.tasks.frame_axis import on_own_axis, revolution_axis
 from twinframe.tasks.frame_rim import hollow_depth, ring_radius
 from twinframe.tasks.register.affine import similar
-from twinframe.tasks.register.align import Side, agreement, camera_weights, query
+from twinframe.tasks.register.align import Side, agreement, camera_visible, camera_weights, query
 from twinframe.tasks.register.default import align_default, local_radius
 from twinframe.tasks.register.prep import PreparedCloud, check_cloud, prepare_cloud, twin_size
 from twinframe.tasks.register.twin import TwinSample, sample_twin, with_feature_region
@@ -71,6 +72,10 @@ class Registration(Artifact):
     tip_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)   # vertex: origin minus the seen tip's centroid
     feature_ring_m: float = 0.0         # plane: the radius of the twin's feature when it is a round ring (a rim), scaled
     feature_hollow_m: float = 0.0       # plane: how deep the twin's feature lies below its rim's plane (a scoop), scaled
+    rival_share: float = 0.0            # best score of a pose with the feature elsewhere, over the chosen one's
+    feature_fitness: float = 1.0        # fitness and coverage of the feature's neighbourhood alone
+    feature_coverage: float = 1.0
+    feature_axial: bool = False         # plane: the twin's feature sits on the twin's own axis of revolution (a vessel)
 
     def parts(self) -> dict[str, bytes]:
         meta = {"schema": self.schema_version, "method": self.method, "fitness": _round(self.fitness),
@@ -80,6 +85,8 @@ class Registration(Artifact):
                 "patch_seen_share": [_round(v) for v in self.patch_seen_share],
                 "tip_offset_m": [_round(v) for v in self.tip_offset_m],
                 "feature_ring_m": _round(self.feature_ring_m), "feature_hollow_m": _round(self.feature_hollow_m),
+                "rival_share": _round(self.rival_share), "feature_fitness": _round(self.feature_fitness),
+                "feature_coverage": _round(self.feature_coverage), "feature_axial": bool(self.feature_axial),
                 "transforms": {k: _round(np.asarray(v, np.float64)).tolist() for k, v in sorted(self.transforms.items())},
                 "diagnostics": [_jsonable(d) for d in self.diagnostics]}
         return {"registration.json": codec.json_bytes(meta), "labelled_cloud.ply": self.labelled_cloud.ply()}
@@ -92,7 +99,9 @@ class Registration(Artifact):
                    meta["feature_extent_m"], meta["method"], tuple(meta["diagnostics"]),
                    tuple(meta.get("feature_size_xy_m", (0.0, 0.0))), tuple(meta.get("patch_seen_share", (1.0, 1.0))),
                    tuple(meta.get("tip_offset_m", (0.0, 0.0, 0.0))), float(meta.get("feature_ring_m", 0.0)),
-                   float(meta.get("feature_hollow_m", 0.0)))
+                   float(meta.get("feature_hollow_m", 0.0)), float(meta.get("rival_share", 0.0)),
+                   float(meta.get("feature_fitness", 1.0)), float(meta.get("feature_coverage", 1.0)),
+                   bool(meta.get("feature_axial", False)))
 
 
 register_type(Registration)
@@ -122,9 +131,11 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     feature2twin, extent_twin, region = complete_feature(twin, tw)
     ring_twin = ring_radius(region, feature2twin, tw.points) if twin.feature_type == "plane" else 0.0
     hollow_twin = hollow_depth(region, feature2twin) if twin.feature_type == "plane" else 0.0
+    axial = twin.feature_type == "plane" and on_own_axis(revolution_axis(tw.points, tw.normals, 0.2 * cfg.voxel_size_m),
+                                                           feature2twin, tw.size_m)
     tw = with_feature_region(tw, region, max(1.5 * cfg.voxel_size_m, 0.08 * extent_twin))
     diag.append({"step": "prepare_twin", "hull_points": int(len(tw.points)), "feature_points": int(tw.label.sum()),
-                 "twin_size_m": tw.size_m})
+                 "twin_size_m": tw.size_m, "feature_axial": bool(axial)})
     if cfg.method == "default":
         global_pose, local_map = align_default(tw, prepared, feature2twin, extent_twin, cfg, diag)
     else:
@@ -148,6 +159,9 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
                             f"task, or lower min_coverage")
     T_global = global_pose.matrices()[0]
     T_local = np.asarray(local_map, np.float64)
+    f_fit, f_cov = _feature_agreement(global_pose, tw, prepared, feature2twin, extent_twin, cfg.voxel_size_m)
+    rival = next((float(d["rival_share"]) for d in diag if d.get("step") == "fine" and "rival_share" in d), 0.0)
+    diag.append({"step": "feature_agreement", "fitness": f_fit, "coverage": f_cov, "rival_share": rival})
     labels = transfer_labels(tw, T_global, T_local, prepared, feature2twin, extent_twin, cfg.voxel_size_m)
     diag.append({"step": "transfer_labels", "feature_points": int(labels.sum())})
     prior = carry_frame(T_local, feature2twin, twin.feature_type)
@@ -163,7 +177,31 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     return Registration(transforms, fitness, rmse, PointCloud(out_pts, out_nrm, None, labels.astype(np.int32)),
                         twin.feature_type, float(extent_twin * local_scale), cfg.method, tuple(diag), size_xy,
                         seen_share, tuple(float(v) for v in tip_offset), float(ring_twin * local_scale),
-                        float(hollow_twin * local_scale))
+                        float(hollow_twin * local_scale), rival, f_fit, f_cov, bool(axial))
+
+
+def _feature_agreement(pose, tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndarray, extent_twin: float,
+                       voxel_m: float) -> tuple[float, float]:
+    """Fitness (share of the real points near the feature that the aligned twin explains) and coverage
+    (share of the twin's feature neighbourhood facing the sensor that the cloud shows), within 3 voxels:
+    the whole object may fit well while the end that carries the feature does not (a drill's chuck laid
+    on its motor's back). (1, 1) when too little of either side lies near the feature to tell."""
+    radius = local_radius(extent_twin, tw.size_m)
+    centre = feature2twin[:3, 3]
+    T = pose.matrices()[0]
+    s = float(pose.s[0])
+    inlier = 3.0 * voxel_m
+    near_t = np.flatnonzero(np.linalg.norm(tw.points - centre, axis=1) < radius)
+    near_c = np.flatnonzero(np.linalg.norm(prepared.points - (T[:3, :3] @ centre + T[:3, 3]), axis=1) < s * radius)
+    fit = cov = 1.0
+    if len(near_c) >= 10:
+        Y = (prepared.points[near_c] - T[:3, 3]) @ np.linalg.inv(T[:3, :3]).T
+        fit = float((query(tw.tree, Y)[0] * s < inlier).mean())
+    seen = near_t[camera_visible(pose, tw.scene, tw.points[near_t], tw.normals[near_t])[0]]
+    if len(seen) >= 10:
+        X = tw.points[seen] @ T[:3, :3].T + T[:3, 3]
+        cov = float((query(prepared.tree, X)[0] < inlier).mean())
+    return fit, cov
 
 
 def _tip_offset(tw: TwinSample, feature2twin: np.ndarray, T: np.ndarray, prior: np.ndarray,
