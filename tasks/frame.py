@@ -40,6 +40,7 @@ class FrameConfig(BaseModel):
     vertex_window_m: float = Field(0.06, gt=0.0)          # vertex: ... and this far along it either way
     handle_cue: bool = True                               # edge: the spine is the blade's side in line with the handle
     rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
+    unseen_opening: float = Field(0.3, ge=0.0, le=1.0)   # plane: an opening seen from behind its plane keeps this share
     axis_refit: bool = True                               # plane on a vessel's axis: the real axis turns a tilted prior
     axis_turn_deg: float = Field(7.5, gt=0.0, le=90.0)    # ... when it lies farther than this from the prior's z
     refit: bool = True                                    # False: report the registration's prior frame
@@ -93,6 +94,11 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         T = frame_from_axes(rim.origin, rim.z, prior[:3, 0], z_is_unit=True)
         residual, n_used, extent = rim.residual_m, len(rim.points), 2.0 * rim.radius_m
         agree = 1.0 if rim.arc_share >= 0.5 else 0.8           # half a circle or more fixes its centre well
+        # an opening whose plane the sensor sees from behind was never looked into: the "rim" traced is the far
+        # edge of what was seen (the foot of a vessel registered upside down), and nothing confirms a hollow
+        sensor = np.asarray(reg.transforms.get("sensor2cloud", np.eye(4)), np.float64)[:3, 3]
+        if float(rim.z @ (sensor - rim.origin)) < 0.0:
+            agree *= cfg.unseen_opening
     elif feature_type == "plane":
         seen = getattr(reg, "patch_seen_share", (1.0, 1.0)) if axis is None else (1.0, 1.0)
         T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, seen, cfg, every, every_nrm)

@@ -169,7 +169,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     out_pts = prepared.full @ sensor2cloud[:3, :3].T + sensor2cloud[:3, 3]
     out_nrm = normals_cloud @ sensor2cloud[:3, :3].T
     transforms = {"twin2cloud": sensor2cloud @ T_global, "cloud2twin": np.linalg.inv(sensor2cloud @ T_global),
-                  "feature_twin2cloud": sensor2cloud @ T_local, "feature2cloud_prior": sensor2cloud @ prior}
+                  "feature_twin2cloud": sensor2cloud @ T_local, "feature2cloud_prior": sensor2cloud @ prior,
+                  "sensor2cloud": sensor2cloud}
     size_xy, seen_share = _patch_view(tw, feature2twin, T_local)
     tip_offset = _tip_offset(tw, feature2twin, T_local, prior) if twin.feature_type == "vertex" else np.zeros(3)
     tip_offset = sensor2cloud[:3, :3] @ tip_offset
