@@ -38,6 +38,10 @@ class FrameConfig(BaseModel):
     edge_step_m: float = Field(0.004, gt=0.0)             # edge: the profile stepping back this much ends the edge
     vertex_radius_m: float = Field(0.005, gt=0.0)         # vertex: real points this close to the prior's axis count
     vertex_window_m: float = Field(0.06, gt=0.0)          # vertex: ... and this far along it either way
+    tip_axis_refit: bool = True                           # vertex: the axis of the round part behind the tip (a chuck)
+    tip_axis_depth_m: float = Field(0.05, gt=0.0)         # ... from the real points this far behind the tip
+    tip_axis_radius_m: float = Field(0.04, gt=0.0)        # ... and this close to the prior's axis
+    tip_axis_min_radius_m: float = Field(0.006, gt=0.0)   # ... a thinner part (a shaft) has normals too noisy to tell
     handle_cue: bool = True                               # edge: the spine is the blade's side in line with the handle
     rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
     unseen_opening: float = Field(0.3, ge=0.0, le=1.0)   # plane: an opening seen from behind its plane keeps this share
@@ -120,6 +124,8 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
                 T, residual, agree, n_used, extent_fit = T2, r2, a2, n2, e2
         extent = extent_fit or extent
     else:
+        if cfg.tip_axis_refit and every_nrm is not None:
+            prior = _tip_axis(every, every_nrm, prior, cfg)
         T, residual, agree, n_used = _vertex(pts, every, prior, np.asarray(getattr(reg, "tip_offset_m", (0, 0, 0)), float), cfg)
     support = min(1.0, n_used / (3.0 * cfg.min_points))
     fit_term = float(np.exp(-(residual / (2.0 * cfg.plane_inlier_m)) ** 2))
@@ -468,6 +474,33 @@ def _vertex(pts, every, prior, tip_offset, cfg):
         if np.linalg.norm(across) < radius:
             origin = origin + across
     return frame_from_axes(origin, z0, prior[:3, 0], z_is_unit=True), spread, agree, int(near.sum())
+
+
+def _tip_axis(every, normals, prior, cfg):
+    """prior (4, 4) turned onto the axis of the round part behind the tip on the real points (a drill's chuck
+    and the motor housing in line with it: surfaces of revolution about the drilling axis), its origin
+    moved across onto that axis; prior itself when that axis is not pinned, or turns z by less than 2 deg
+    (no better) or more than twice max_refit_deg (another part)."""
+    z0, o0 = prior[:3, 2], prior[:3, 3]
+    rel = every - o0
+    d = rel @ z0
+    lateral = np.linalg.norm(rel - np.outer(d, z0), axis=1)
+    sel = (d > -cfg.tip_axis_depth_m) & (d < 0.5 * cfg.vertex_window_m) & (lateral < cfg.tip_axis_radius_m)
+    if sel.sum() < 30:
+        return prior
+    axis = revolution_axis(every[sel], normals[sel], 0.5 * cfg.plane_inlier_m)
+    if axis is None or not axis.pinned():
+        return prior
+    a = axis.direction if axis.direction @ z0 >= 0 else -axis.direction
+    turn = _angle(a, z0)
+    rel_a = every[sel] - axis.point
+    radius = float(np.median(np.linalg.norm(rel_a - np.outer(rel_a @ a, a), axis=1)))
+    if not 2.0 <= turn <= 2.0 * cfg.max_refit_deg or radius < cfg.tip_axis_min_radius_m:
+        return prior
+    origin = axis.point + a * float((o0 - axis.point) @ a)
+    if np.linalg.norm(origin - o0) > cfg.tip_axis_radius_m:
+        return prior
+    return frame_from_axes(origin, a, orthogonal_unit(prior[:3, 0], a), z_is_unit=True)
 
 
 def _robust_plane(pts, z0, o0, scale_floor, iterations: int = 8):

@@ -229,3 +229,75 @@ def test_picture_shows_both_views_with_feature_points_and_is_deterministic():
     assert a.parts() == b.parts()
     orange = (a.rgb[..., 0] > 150) & (a.rgb[..., 1] > 50) & (a.rgb[..., 1] < 130) & (a.rgb[..., 2] < 60)
     assert orange[:, :480].sum() > 200 and orange[:, 480:].sum() > 20
+
+
+def _vessel(axis_point, axis, rng, n=4000, radius=0.04, flare=0.5, height=0.07, floor=True):
+    """Points and outward normals of a round vessel about `axis` from axis_point (its bottom's centre): a
+    wall whose radius grows with height and a floor disk facing -axis."""
+    h = rng.uniform(0.0, height, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    r = radius + flare * h
+    local = np.stack([r * np.cos(phi), r * np.sin(phi), h], 1)
+    nl = np.stack([np.cos(phi), np.sin(phi), -flare * np.ones(n)], 1)
+    if floor:
+        rr, pp = radius * np.sqrt(rng.random(n // 4)), rng.uniform(0, 2 * np.pi, n // 4)
+        local = np.concatenate([local, np.stack([rr * np.cos(pp), rr * np.sin(pp), np.zeros(n // 4)], 1)])
+        nl = np.concatenate([nl, np.tile([0.0, 0.0, -1.0], (n // 4, 1))])
+    nl /= np.linalg.norm(nl, axis=1, keepdims=True)
+    T = frame_matrix(axis_point, axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+    return local @ T[:3, :3].T + T[:3, 3], nl @ T[:3, :3].T
+
+
+def test_a_bottom_registered_40_deg_askew_is_turned_onto_the_real_vessels_axis():
+    from dataclasses import replace
+    rng = np.random.default_rng(5)
+    up = np.array([0.0, -0.6, -0.8])                           # the vessel's axis, its bottom toward the sensor
+    base = np.array([0.01, 0.03, 0.5])
+    pts, nrm = _vessel(base, up, rng)
+    pts = pts + rng.normal(0, 0.0003, pts.shape)
+    truth_z = -up
+    prior = frame_matrix(base + 0.01 * np.array([1.0, 0, 0]), _rot([1.0, 0, 0], 40) @ truth_z, [1.0, 0, 0])
+    labels = np.linalg.norm(pts - prior[:3, 3], axis=1) < 0.03
+    reg = replace(_registration(pts, nrm, labels, prior, extent=0.08), feature_axial=True)
+    frame = fit_frame(reg, "plane", FrameConfig())
+    assert _angle(frame.z_axis, truth_z) < 2.0
+    assert np.linalg.norm(np.array(frame.origin) - base) < 0.003
+    off = fit_frame(replace(reg, feature_axial=False), "plane", FrameConfig())     # not a vessel's feature: no turn
+    assert _angle(off.z_axis, truth_z) > 10.0
+
+
+def test_an_opening_seen_from_behind_its_plane_is_refused_its_confidence():
+    from dataclasses import replace
+    rng = np.random.default_rng(6)
+    conf = {}
+    for name, up in (("facing", np.array([0.0, 0.0, -1.0])), ("behind", np.array([0.0, 0.0, 1.0]))):
+        base = np.array([0.0, 0.0, 0.5]) - up * 0.035              # the rim's centre at 0.5 m from the sensor
+        pts, nrm = _vessel(base, up, rng, flare=0.0, height=0.07, floor=True)
+        rim_c = base + up * 0.07
+        prior = frame_matrix(rim_c, up, [1.0, 0, 0])
+        labels = np.abs((pts - rim_c) @ up) < 0.005
+        reg = replace(_registration(pts, nrm, labels, prior, extent=0.08), feature_ring_m=0.04)
+        frame = fit_frame(reg, "plane", FrameConfig())
+        assert np.linalg.norm(np.array(frame.origin) - rim_c) < 0.003
+        conf[name] = frame.confidence
+    assert conf["facing"] > 0.6 and conf["behind"] < 0.4 < conf["facing"]
+
+
+def test_a_vertex_prior_8_deg_askew_is_turned_onto_the_axis_of_the_round_chuck_behind_the_tip():
+    rng = np.random.default_rng(7)
+    truth = frame_matrix([0.02, -0.01, 0.45], [1.0, 0.3, 0.2], [0, 1.0, 0])
+    n = 3000
+    t = rng.uniform(-0.045, 0.0, n)
+    a = rng.uniform(-0.2, np.pi + 0.2, n)                            # the side of a 15 mm chuck the sensor sees
+    local = np.stack([0.015 * np.cos(a), 0.015 * np.sin(a), t], 1)
+    nl = np.stack([np.cos(a), np.sin(a), np.zeros(n)], 1)
+    pts = local @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.0003, (n, 3))
+    nrm = nl @ truth[:3, :3].T
+    prior = truth.copy()
+    prior[:3, :3] = _rot([0, 1.0, 0], 8) @ truth[:3, :3]
+    labels = (t > -0.01).astype(int)
+    frame = fit_frame(_registration(pts, nrm, labels, prior, extent=0.0), "vertex", FrameConfig())
+    assert _angle(frame.z_axis, truth[:3, 2]) < 2.0
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.004
+    kept = fit_frame(_registration(pts, nrm, labels, prior, extent=0.0), "vertex", FrameConfig(tip_axis_refit=False))
+    assert _angle(kept.z_axis, truth[:3, 2]) > 7.0
