@@ -10,7 +10,6 @@ import json
 import zipfile
 from typing import Any, Mapping
 
-import cv2
 import numpy as np
 
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
@@ -27,6 +26,7 @@ def json_load(data: bytes) -> Any:
 
 def png_bytes(image: np.ndarray) -> bytes:
     """(H, W, 3) uint8 RGB or (H, W) uint8/uint16 -> PNG bytes (RGB stored as RGB, not BGR)."""
+    import cv2  # here, under the import lock: a cached run and the UI's threads may never need OpenCV
     arr = np.ascontiguousarray(image)
     if arr.ndim == 3:
         arr = cv2.cvtColor(arr, cv2.COLOR_RGB2BGR)
@@ -37,6 +37,7 @@ def png_bytes(image: np.ndarray) -> bytes:
 
 
 def png_load(data: bytes) -> np.ndarray:
+    import cv2
     arr = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if arr is None:
         raise ValueError("bytes are not a PNG image")

@@ -2,11 +2,13 @@
 from the sensor's viewpoint and from the side (the frame's z in the image plane), rendered by point splatting."""
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from twinframe.core.artifacts import FeatureFrame, Picture
 from twinframe.core.geometry import look_rotation
+from twinframe.core.lazy import lazy_import
+
+cv2 = lazy_import("cv2")                # loaded on first use: cached runs never pay for it
 
 PANEL_PX = 480
 _GREY = np.array([190, 190, 195], np.float64)

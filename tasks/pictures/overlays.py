@@ -4,10 +4,12 @@ from __future__ import annotations
 import textwrap
 from typing import Optional
 
-import cv2
 import numpy as np
 
 from twinframe.core.artifacts import CandidateScore, Detections, Masks, Picture, Scores, TwinSet, TwinView, ViewBox
+from twinframe.core.lazy import lazy_import
+
+cv2 = lazy_import("cv2")                # loaded on first use: cached runs never pay for it
 
 _RED, _BLUE, _GREEN, _INK = (220, 30, 30), (40, 90, 255), (30, 170, 60), (20, 20, 20)
 

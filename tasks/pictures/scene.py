@@ -2,11 +2,13 @@
 colour with its number and score, the chosen one outlined, and a caption saying how it was chosen."""
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from twinframe.core.artifacts import Picture
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.pictures.frame import splat
+
+cv2 = lazy_import("cv2")                # loaded on first use: cached runs never pay for it
 
 PANEL_PX = 560
 _PLANE = np.array([205, 205, 210], np.float64)

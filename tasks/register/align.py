@@ -10,11 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from twinframe.core.geometry import basis_across
 from twinframe.core.lazy import lazy_import
 
+spatial = lazy_import("scipy.spatial")
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
@@ -48,11 +48,11 @@ class Side:
 
     points: np.ndarray
     normals: np.ndarray
-    tree: cKDTree
+    tree: spatial.cKDTree
 
     @classmethod
     def of(cls, points: np.ndarray, normals: np.ndarray) -> "Side":
-        return cls(points, normals, cKDTree(points))
+        return cls(points, normals, spatial.cKDTree(points))
 
 
 def view_hypotheses(twin: Side, scene, cloud: Side, n_views: int, n_rolls: int) -> tuple[Poses, np.ndarray, np.ndarray]:
@@ -242,7 +242,7 @@ def ortho_visible(scene, points: np.ndarray, normals: np.ndarray, views: np.ndar
     return facing & (hit >= far - 0.001)
 
 
-def query(tree: cKDTree, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def query(tree: spatial.cKDTree, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Nearest neighbours of (N, 3) points; threads only pay off for large queries."""
     return tree.query(points, workers=-1 if len(points) > 40000 else 1)
 

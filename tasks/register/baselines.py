@@ -5,13 +5,13 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from sklearn.cluster import KMeans
 
 from twinframe.core.lazy import lazy_import
 from twinframe.tasks.register.align import Poses
 from twinframe.tasks.register.prep import PreparedCloud
 from twinframe.tasks.register.twin import TwinSample
 
+cluster = lazy_import("sklearn.cluster")
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
@@ -63,8 +63,8 @@ def align_paper(tw: TwinSample, twin, prepared: PreparedCloud, feature2twin, ext
     pose = _pose(T)
     twin_c = tw.points @ T[:3, :3].T + T[:3, 3]
     k = 3
-    km_t = KMeans(k, n_init=3, random_state=cfg.seed).fit(twin_c)
-    km_r = KMeans(k, n_init=3, random_state=cfg.seed).fit(real)
+    km_t = cluster.KMeans(k, n_init=3, random_state=cfg.seed).fit(twin_c)
+    km_r = cluster.KMeans(k, n_init=3, random_state=cfg.seed).fit(real)
     from scipy.optimize import linear_sum_assignment
     cost = np.linalg.norm(km_t.cluster_centers_[:, None] - km_r.cluster_centers_[None], axis=2)
     rows, cols = linear_sum_assignment(cost)

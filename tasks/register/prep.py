@@ -4,13 +4,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from twinframe.core.errors import PipelineError
 from twinframe.core.lazy import lazy_import
 
+spatial = lazy_import("scipy.spatial")
+csgraph = lazy_import("scipy.sparse.csgraph")
+sparse = lazy_import("scipy.sparse")
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
@@ -26,7 +26,7 @@ class PreparedCloud:
     full_index: np.ndarray
     points: np.ndarray
     normals: np.ndarray
-    tree: cKDTree
+    tree: spatial.cKDTree
     n_input: int
     n_outliers: int
 
@@ -110,7 +110,7 @@ def prepare_cloud(points: np.ndarray, voxel_m: float, min_points: int) -> Prepar
     down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4.0 * voxel_m, max_nn=24))
     down.orient_normals_towards_camera_location(np.zeros(3))
     normals = np.asarray(down.normals).copy()
-    tree = cKDTree(work)
+    tree = spatial.cKDTree(work)
     d, _ = tree.query(pts, distance_upper_bound=1.5 * voxel_m, workers=-1)
     full_index = np.flatnonzero(np.isfinite(d))
     return PreparedCloud(pts[full_index], full_index, work, normals, tree, len(pts), len(pts) - len(full_index))
@@ -129,9 +129,9 @@ def _main_clusters(points: np.ndarray, eps_m: float, keep_fraction: float = 0.05
     n = len(points)
     if n == 0:
         return np.zeros(0, bool)
-    pairs = cKDTree(points).query_pairs(eps_m, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
+    pairs = spatial.cKDTree(points).query_pairs(eps_m, output_type="ndarray")
+    graph = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = csgraph.connected_components(graph, directed=False)
     counts = np.bincount(label)
     big = counts >= max(keep_fraction * n, min(20, counts.max()))
     return big[label]
@@ -145,7 +145,7 @@ def _surface_variation(points: np.ndarray, k: int = 64, max_queries: int = 5000)
     if k < 4:
         return 0.0
     queries = points[:: max(1, len(points) // max_queries)]
-    _, idx = cKDTree(points).query(queries, k=k)
+    _, idx = spatial.cKDTree(points).query(queries, k=k)
     nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
     ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb))
     return float(np.median(ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-30)))

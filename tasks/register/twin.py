@@ -4,12 +4,12 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from twinframe.core.artifacts import TwinFeature
 from twinframe.core.errors import ConfigError
 from twinframe.core.lazy import lazy_import
 
+spatial = lazy_import("scipy.spatial")
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 
 
@@ -21,7 +21,7 @@ class TwinSample:
     points: np.ndarray
     normals: np.ndarray
     label: np.ndarray
-    tree: cKDTree
+    tree: spatial.cKDTree
     scene: o3d.t.geometry.RaycastingScene
     centroid: np.ndarray
     size_m: float                   # bounding-box diagonal
@@ -49,15 +49,15 @@ def sample_twin(twin: TwinFeature, spacing_m: float, seed: int = 0, max_points: 
         patch, patch_n = fp, face_n[closest["primitive_ids"].numpy().astype(np.int64)]
     else:
         patch, patch_n = pts[label == 1], normals[label == 1]
-    return TwinSample(pts, normals, label, cKDTree(pts), scene, pts.mean(0), float(np.linalg.norm(v.max(0) - v.min(0))),
-                      patch, patch_n)
+    return TwinSample(pts, normals, label, spatial.cKDTree(pts), scene, pts.mean(0),
+                      float(np.linalg.norm(v.max(0) - v.min(0))), patch, patch_n)
 
 
 def with_feature_region(tw: TwinSample, region: np.ndarray, radius_m: float) -> TwinSample:
     """tw with label 1 on the samples within radius_m of the completed feature surface region (K, 3)."""
     if len(region) < 10:
         return tw
-    d, _ = cKDTree(region).query(tw.points, distance_upper_bound=radius_m)
+    d, _ = spatial.cKDTree(region).query(tw.points, distance_upper_bound=radius_m)
     label = np.isfinite(d).astype(np.int32)
     if label.sum() < 5:
         return tw

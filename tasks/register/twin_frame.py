@@ -10,9 +10,6 @@ material around the patch (through its middle), origin at the front-most surface
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from twinframe.core.artifacts import TwinFeature
 from twinframe.core.errors import ConfigError
@@ -20,6 +17,9 @@ from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.core.lazy import lazy_import
 from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 
+spatial = lazy_import("scipy.spatial")
+csgraph = lazy_import("scipy.sparse.csgraph")
+sparse = lazy_import("scipy.sparse")
 o3d = lazy_import("open3d")
 
 
@@ -65,7 +65,7 @@ def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tup
         dish = _dish(L, o)
         if dish is not None:                    # a hollow (a scoop): the plane of its rim, not of its floor
             return dish
-        near = cKDTree(L).query(S, distance_upper_bound=0.003)[0] < np.inf      # the flat face beside the labels
+        near = spatial.cKDTree(L).query(S, distance_upper_bound=0.003)[0] < np.inf     # the flat face by the labels
         return _plane(np.concatenate([L, S[near]]), np.concatenate([L_n, S_n[near]]), S, S_n, o, spacing, size,
                       (v, f, area, face_n))
     if twin.feature_type == "edge":
@@ -231,7 +231,7 @@ def _densify(face, z, c, level, tol, spacing, mesh):
     tri = np.flatnonzero((np.abs((g - c) @ z - level) < tol) & (face_n @ z > np.cos(np.radians(20))))
     if not len(tri):
         return face
-    d, _ = cKDTree(face).query(g[tri], distance_upper_bound=1.5 * spacing)
+    d, _ = spatial.cKDTree(face).query(g[tri], distance_upper_bound=1.5 * spacing)
     tri = tri[np.isfinite(d)]
     if area[tri].sum() <= 0:
         return face
@@ -270,10 +270,10 @@ def _exposed_sample(scene, v, f, area, face_n, idx, n, cap, size, seed):
 
 def _connected_to(points: np.ndarray, n_seed: int, radius: float) -> np.ndarray:
     """(N,) bool: points linked (steps < radius) to any of the first n_seed points."""
-    pairs = cKDTree(points).query_pairs(radius, output_type="ndarray")
+    pairs = spatial.cKDTree(points).query_pairs(radius, output_type="ndarray")
     n = len(points)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
+    graph = sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = csgraph.connected_components(graph, directed=False)
     return np.isin(label, np.unique(label[:n_seed]))
 
 

@@ -16,11 +16,13 @@ import re
 from dataclasses import dataclass
 from typing import Literal, Optional
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.wheel import NOT_RECOGNIZED, quadrant_of_angle
+
+cv2 = lazy_import("cv2")                # loaded on first use: cached runs never pay for it
 
 # Reference colours as printed on artist's and hue wheels (sRGB 0..255).
 REFERENCE_SRGB: dict[str, tuple[int, int, int]] = {

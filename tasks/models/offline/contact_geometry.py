@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from typing import Literal
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -21,6 +20,7 @@ from twinframe.core.lazy import lazy_import
 from twinframe.tasks.models.offline.procedural import camera_rays
 from twinframe.tasks.raycast import raycasting_scene
 
+cv2 = lazy_import("cv2")            # loaded on first use
 o3d = lazy_import("open3d")          # loaded on first use: cached runs never pay for it
 trimesh = lazy_import("trimesh")    # loaded on first use
 

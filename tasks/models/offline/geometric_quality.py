@@ -10,12 +10,14 @@ from __future__ import annotations
 
 from typing import Literal
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.artifacts import CandidateScore, Masks, Scores, TaskSpec, TwinSet, TwinView
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.models.offline.depth_lift import cross_view_votes, lift_pixels
+
+cv2 = lazy_import("cv2")                # loaded on first use: cached runs never pay for it
 
 _MEASURE = {"plane": "flatness", "edge": "linearity", "vertex": "compactness"}
 

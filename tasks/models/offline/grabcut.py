@@ -9,12 +9,14 @@ from __future__ import annotations
 
 from typing import Literal, Optional
 
-import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.artifacts import Detections, Masks, TwinSet
+from twinframe.core.lazy import lazy_import
 from twinframe.tasks.models.box_prompts import segment_each_box
+
+cv2 = lazy_import("cv2")                # loaded on first use: cached runs never pay for it
 
 HARD_SHARE = 0.1       # in-box colours found outside the box four times more often than inside are background
 
