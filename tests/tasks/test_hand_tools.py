@@ -3,34 +3,26 @@ truth frame by the conventions of docs/design.md, and the whole flow finds that 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
+from tests.tasks.demo_tasks import REPO, check_scene_config_and_truth, knowledge_tasks
 from twinframe.flows import api
 from twinframe.flows.engine.store import ArtifactStore
-from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
 from twinframe.tasks.shapes.catalog import make_object, sample_params
 
-REPO = Path(__file__).resolve().parents[2]
-HAND_TOOLS = yaml.safe_load((REPO / "configs" / "knowledge" / "hand_tools.yaml").read_text())["tasks"]
+HAND_TOOLS = knowledge_tasks("hand_tools.yaml")
 
 
 @pytest.mark.parametrize("task", HAND_TOOLS, ids=lambda t: t["id"])
 def test_each_hand_tool_task_has_a_scene_a_demo_config_and_a_truth_frame(task):
-    assert (task["tool"], task["target"], task["feature_key"]) in RELATIONS
-    config = yaml.safe_load((REPO / "configs" / "tasks" / f"{task['id']}.yaml").read_text())
-    assert config["flow"] == "feature" and config["task"]
-    truth = json.loads((REPO / "configs" / "data" / f"{task['id']}_truth.json").read_text())
-    assert truth["category"] == task["tool"] and truth["feature"] == task["feature_key"]
-    assert truth["truth_frame"]["feature_type"] == task["feature_type"]
+    check_scene_config_and_truth(task)
 
 
-# The scissors' edge frame comes out with z reversed for two of three twin seeds on its demo capture (the thin
-# blades' two long sides are told apart by too little): known, measured, and left as a failing expectation.
-_FLOW_CASES = [pytest.param(t, marks=pytest.mark.xfail(reason="scissors edge z reversed for most twin seeds",
+# The scissors' edge frame comes out 19-21 deg off in z for two of three twin seeds on its demo capture (the twin-
+# frame completion tilts the edge towards the upper blade): known, measured, and left as a failing expectation.
+_FLOW_CASES = [pytest.param(t, marks=pytest.mark.xfail(reason="scissors edge z ~20 deg off for two of three twin seeds",
                                                        strict=False)) if t["tool"] == "scissors" else t
                for t in HAND_TOOLS]
 

@@ -2,31 +2,18 @@
 truth frame follows the conventions of docs/design.md on the simulated points."""
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 import pytest
-import yaml
 
-from twinframe.tasks.models.offline.procedural_scenes import RELATIONS
+from tests.tasks.demo_tasks import check_scene_config_and_truth, knowledge_tasks
 from twinframe.tasks.shapes.catalog import make_object, sample_params
 
-REPO = Path(__file__).resolve().parents[2]
-HOUSEHOLD = yaml.safe_load((REPO / "configs" / "knowledge" / "household.yaml").read_text())["tasks"]
+HOUSEHOLD = knowledge_tasks("household.yaml")
 
 
 @pytest.mark.parametrize("task", HOUSEHOLD, ids=lambda t: t["id"])
 def test_each_household_task_has_a_scene_a_demo_config_and_a_truth_frame(task):
-    assert (task["tool"], task["target"], task["feature_key"]) in RELATIONS
-    config = yaml.safe_load((REPO / "configs" / "tasks" / f"{task['id']}.yaml").read_text())
-    assert config["flow"] == "feature" and config["task"]
-    truth = json.loads((REPO / "configs" / "data" / f"{task['id']}_truth.json").read_text())
-    assert truth["category"] == task["tool"] and truth["feature"] == task["feature_key"]
-    f = truth["truth_frame"]
-    R = np.array([f["x_axis"], f["y_axis"], f["z_axis"]]).T
-    assert np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.isclose(np.linalg.det(R), 1.0)
-    assert f["feature_type"] == task["feature_type"]
+    check_scene_config_and_truth(task)
 
 
 @pytest.mark.parametrize("category, key, up", [("bowl", "opening", 1), ("bowl", "bottom", -1), ("cup", "opening", 1),
