@@ -1,4 +1,4 @@
-"""Prefect wiring: a run is a Prefect flow, each stage a Prefect task; a batch is one flow of many runs.
+"""Prefect wiring: a run is a Prefect flow, each stage it computes a Prefect task; a batch is one flow of many runs.
 
 Prefect's result caching and persistence are off: the artifact store is the cache. Import this
 only after `twinframe.flows.engine.prefect_env.configure`, which chooses the API and silences the console.
@@ -9,7 +9,7 @@ import contextlib
 import dataclasses
 from typing import Any, Callable, Optional
 
-from prefect import flow, tags, task
+from prefect import flow, get_run_logger, tags, task
 from prefect.cache_policies import NO_CACHE
 from prefect.context import TagsContext
 from prefect.futures import as_completed
@@ -33,7 +33,14 @@ def run_flow(run: Run, name: str) -> None:
             # and comes back as "database is locked" (HTTP 503, retried after 2-4 s).
             with TagsContext(current_tags=set()):
                 for stage in run.selected():
-                    stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
+                    if run.stored(stage):
+                        # A cache hit is a lookup of a few milliseconds; as a task run of its own it cost the
+                        # client and the server more than the lookup (a cached 16-item batch: a quarter of
+                        # its time). It is a line of the flow run's log and a row of its artifact instead.
+                        report = run.execute_stage(stage)
+                        get_run_logger().info("%s: %s, %s", stage.name, report.status, report.reason)
+                    else:
+                        stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
         finally:
             prefect_artifacts.publish_run(run)
 

@@ -175,6 +175,16 @@ class Run:
             self.progress(report, True)
         return report
 
+    def stored(self, stage: Stage) -> bool:
+        """Whether executing the stage now would be a cache hit (its key indexed, its outputs' blobs present)."""
+        if self.forced(stage):
+            return False
+        try:
+            manifest = self.store.lookup(self.key_parts(stage).key())
+        except PipelineError:                   # an input is missing: executing it says so
+            return False
+        return manifest is not None and all(self.store.has_blob(d) for d in manifest["outputs"].values())
+
     def _hit(self, key: str) -> Optional[dict[str, str]]:
         manifest = self.store.lookup(key)
         if manifest is None:

@@ -108,3 +108,36 @@ def test_markdown_names_task_frame_confidence_and_every_stage():
         assert f"| {rep.name} | {rep.status} | {rep.seconds:.3f} | why \\| not |" in md
     assert "`twinframe report 20260101-000000-abcdef --store /s`" in md
     assert run_tags(run) == ["twinframe", "flow:feature", "task:please put a nail in the wall"]
+
+
+def test_only_the_stages_a_run_computes_become_task_runs(prefect_api, tmp_path, monkeypatch):
+    """A cache hit is a lookup of milliseconds: as a Prefect task run it cost a cached run more than the lookup."""
+    from twinframe.flows import api
+    from twinframe.flows.engine import prefect_flows
+
+    called: list[str] = []
+    real_task = prefect_flows.task
+
+    def counting_task(fn, **options):
+        made = real_task(fn, **options)
+
+        class Counting:
+            def with_options(self, **more):
+                inner = made.with_options(**more)
+                return lambda stage: (called.append(more["task_run_name"]), inner(stage))[1]
+        return Counting()
+
+    monkeypatch.setattr(prefect_flows, "task", counting_task)
+    cfg = tmp_path / "run.yaml"
+    cfg.write_text(CONFIG)
+    store = api.open_store(api.load(cfg).cfg, tmp_path / "store")
+    first = api.execute(api.load(cfg), store=store, to_stage="twin")
+    assert first.error is None and called == ["interpret", "twin"]
+    called.clear()
+    again = api.execute(api.load(cfg, ["stages.twin.seed=3"]), store=store, to_stage="twin")
+    assert again.error is None and called == ["twin"]                 # interpret was a hit: no task run
+    assert [r.status for r in again.run.reports] == ["cached", "ran"]
+    called.clear()
+    cached = api.execute(api.load(cfg), store=store, to_stage="twin")
+    assert called == [] and [r.status for r in cached.run.reports] == ["cached", "cached"]
+    store.close()
