@@ -1,5 +1,6 @@
 """Batch scale-out: a sweep of feature runs (tasks x twin seeds) cold serially, with --workers 2 and on a
---cluster local:2, then again fully cached, then a store holding 10,000 more run records.
+--cluster local:2, then again fully cached, then the same items computed without Prefect in one process and in
+two (the machine's own ceiling for the speedup), then a store holding 10,000 more run records.
 Prints a table, then one RESULT line.
 
     .venv/bin/python benchmarks/batch.py [--tasks 4] [--seeds 4] [--workers 2] [--port 4200] [--records 10000]
@@ -109,6 +110,29 @@ def _cpu_seconds(pids: list[int]) -> float:
     return total
 
 
+_SHARE = """
+import sys
+from pathlib import Path
+from twinframe.flows import api, batch
+items = batch.read_batch(Path(sys.argv[1]))[0][int(sys.argv[3])::int(sys.argv[4])]
+for it in items:
+    loaded = api.load(it.config, it.overrides)
+    res = api.execute(loaded, store=api.open_store(loaded.cfg, Path(sys.argv[2])), use_prefect=False)
+    assert res.error is None, res.error
+"""
+
+
+def without_prefect(path: Path, store: Path, processes: int) -> float:
+    """Seconds to compute the batch's items without Prefect, split over `processes` processes started at once:
+    what this machine gives the stages themselves, the ceiling of any speedup of the batch."""
+    t0 = time.perf_counter()
+    procs = [subprocess.Popen([sys.executable, "-c", _SHARE, str(path), str(store), str(i), str(processes)], cwd=REPO)
+             for i in range(processes)]
+    if any(p.wait() for p in procs):
+        sys.exit("computing the items without Prefect failed")
+    return time.perf_counter() - t0
+
+
 def store_costs(store_root: Path, config: Path, repeats: int = 5) -> dict[str, float]:
     """In-process seconds (best of `repeats`) of what a run start, status, ls --run latest and gc --dry-run read."""
     from twinframe.flows import api, inspect
@@ -184,6 +208,9 @@ def main() -> None:
         print(f"  note: the cached re-runs computed stages: {hits}", file=sys.stderr)
     per_item_s = sum(r["seconds"] for r in cached_serial["runs"]) / n
 
+    bare1_s = without_prefect(path, work / "bare1", 1)
+    bare2_s = without_prefect(path, work / f"bare{w}", args.workers)
+
     config = REPO / "configs" / "tasks" / f"{TASKS[0]}.yaml"
     before = store_costs(work / "serial", config)
     index_s = add_records(work / "serial", args.records)
@@ -200,6 +227,8 @@ def main() -> None:
         print(f"  {name:<46} {v:8.2f} s")
     print(f"  speedup with --workers {w}: {serial_s / workers_s:.2f} (goal >= 1.7); cluster / workers "
           f"{cluster_s / workers_s:.2f} (goal <= 1.15)")
+    print(f"  the stages alone, without Prefect: {bare1_s:.2f} s in one process, {bare2_s:.2f} s in {w} "
+          f"(the machine's own speedup for this work: {bare1_s / bare2_s:.2f})")
     if Path("/proc/self/stat").exists():
         print("  CPU seconds (the batch's processes + the Prefect server meanwhile): " + ", ".join(
             f"{k} {CPU_S[k]:.1f} + {CPU_S[k + ' server']:.1f}" for k in ("serial", "workers", "cluster", "cached")))
@@ -210,7 +239,7 @@ def main() -> None:
           f"cluster2_s={cluster_s:.2f} cached_s={cached_s:.2f} cached_serial_s={cached_serial_s:.2f} "
           f"per_item_overhead_s={per_item_s:.3f} runs10k_start_overhead_s={overhead['run start']:.4f} "
           f"runs10k_status_overhead_s={overhead['status']:.4f} runs10k_ls_overhead_s={overhead['artifacts ls --run latest']:.4f} "
-          f"runs10k_gc_overhead_s={overhead['artifacts gc --dry-run']:.4f} items={n}")
+          f"runs10k_gc_overhead_s={overhead['artifacts gc --dry-run']:.4f} bare_speedup={bare1_s / bare2_s:.3f} items={n}")
     shutil.rmtree(work, ignore_errors=True)
 
 
