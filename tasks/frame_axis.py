@@ -82,3 +82,61 @@ def on_own_axis(axis: Axis | None, feature2twin: np.ndarray, size_m: float, max_
     tilt = np.degrees(np.arccos(min(1.0, abs(float(axis.direction @ z)))))
     offset = float(np.linalg.norm(np.cross(o - axis.point, axis.direction)))
     return bool(tilt <= max_tilt_deg and offset <= max_offset * size_m)
+
+
+def end_face(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, face_z: np.ndarray, size_m: float,
+             scale_floor_m: float = 0.0005, min_tilt_deg: float = 30.0, end_share: float = 0.25,
+             cone_deg: float = 20.0) -> tuple[np.ndarray, np.ndarray] | None:
+    """The flat end of a round twin that a wrongly chosen face stands for: (mask (N,) of the twin's surface
+    sample points (N, 3) with outward normals (N, 3) on that end's face, its outward normal (3,)), or None.
+
+    A bottom seen at a grazing angle is labelled mostly on the foot of the wall around it, so the face with the
+    most labels is a sliver of the wall; but a vessel's bottom (or opening) lies across its axis, at the end of
+    it. When the twin is a surface of revolution (axis pinned), the face found (normal face_z) is tilted more
+    than min_tilt_deg from that axis, and the labelled points (K, 3) lie in the last end_share of the twin's
+    span along the axis, the face is the twin's surface at that end facing out along the axis."""
+    axis = revolution_axis(points, normals, scale_floor_m)
+    if axis is None or not axis.pinned() or len(labelled) < 10:
+        return None
+    a = axis.direction
+    if abs(float(face_z @ a)) > np.cos(np.radians(min_tilt_deg)):
+        return None                                  # the face already lies across the axis
+    t = (points - axis.point) @ a
+    lo, hi = float(t.min()), float(t.max())
+    span = hi - lo
+    if span <= 0:
+        return None
+    tl = float(np.median((labelled - axis.point) @ a))
+    if tl <= lo + end_share * span:
+        out, level = -a, lo
+    elif tl >= hi - end_share * span:
+        out, level = a, hi
+    else:
+        return None                                  # labels along the middle of the wall: no end is meant
+    tol = max(0.001, 0.005 * size_m)
+    on = (np.abs(t - level) < 2.0 * tol) & (normals @ out > np.cos(np.radians(cone_deg)))
+    if on.sum() < 30:
+        return None
+    # a vessel's end is round about its axis: its points go all round it, centred on it (the flat top of a
+    # hammer's head along a round handle, a strip, is no end of a vessel)
+    rel = points[on] - axis.point
+    across = rel - np.outer(rel @ a, a)
+    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    ang = np.arctan2(across @ np.cross(a, e1), across @ e1)
+    sector = np.floor((ang + np.pi) / (2 * np.pi) * 36).astype(int) % 36
+    r = np.linalg.norm(across, axis=1)
+    outer = float(np.percentile(r, 95))
+    if len(np.unique(sector)) < 33 or outer <= 0 or float(np.linalg.norm(across.mean(0))) > 0.15 * outer:
+        return None
+    reach = np.array([r[sector == k].max() for k in np.unique(sector)])
+    if np.percentile(reach, 10) < 0.75 * np.percentile(reach, 90):
+        return None                                  # not round: a box's end (a hammer's head), not a vessel's
+    # ... and spans the twin there: the wall next to it stands about as far from the axis (a round cap on a
+    # handle's end, under a hammer's head reaching far out sideways, is no vessel's end either)
+    band = np.abs(t - level) < 0.1 * span
+    rel_b = points[band] - axis.point
+    wall = float(np.percentile(np.linalg.norm(rel_b - np.outer(rel_b @ a, a), axis=1), 95))
+    if outer < 0.6 * wall:
+        return None
+    return on, out

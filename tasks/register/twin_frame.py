@@ -15,6 +15,7 @@ from twinframe.core.artifacts import TwinFeature
 from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.core.lazy import lazy_import
+from twinframe.tasks.frame_axis import end_face
 from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 
 spatial = lazy_import("scipy.spatial")
@@ -66,8 +67,13 @@ def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tup
         if dish is not None:                    # a hollow (a scoop): the plane of its rim, not of its floor
             return dish
         near = spatial.cKDTree(L).query(S, distance_upper_bound=0.003)[0] < np.inf     # the flat face by the labels
-        return _plane(np.concatenate([L, S[near]]), np.concatenate([L_n, S_n[near]]), S, S_n, o, spacing, size,
-                      (v, f, area, face_n))
+        out = _plane(np.concatenate([L, S[near]]), np.concatenate([L_n, S_n[near]]), S, S_n, o, spacing, size,
+                     (v, f, area, face_n))
+        end = end_face(S, S_n, L, out[0][:3, 2], size)
+        if end is not None:                     # a round vessel's bottom or opening lies across its axis
+            on, axis_out = end
+            out = _plane(S[on], S_n[on], S, S_n, axis_out, spacing, size, (v, f, area, face_n))
+        return out
     if twin.feature_type == "edge":
         return _edge(L, S, o, centre, spacing, size)
     return _vertex(L, S, S_n, o, size)
