@@ -121,16 +121,8 @@ def end_face(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, face
     # hammer's head along a round handle, a strip, is no end of a vessel)
     rel = points[on] - axis.point
     across = rel - np.outer(rel @ a, a)
-    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    ang = np.arctan2(across @ np.cross(a, e1), across @ e1)
-    sector = np.floor((ang + np.pi) / (2 * np.pi) * 36).astype(int) % 36
-    r = np.linalg.norm(across, axis=1)
-    outer = float(np.percentile(r, 95))
-    if len(np.unique(sector)) < 33 or outer <= 0 or float(np.linalg.norm(across.mean(0))) > 0.15 * outer:
-        return None
-    reach = np.array([r[sector == k].max() for k in np.unique(sector)])
-    if np.percentile(reach, 10) < 0.75 * np.percentile(reach, 90):
+    outer = float(np.percentile(np.linalg.norm(across, axis=1), 95))
+    if outer <= 0 or float(np.linalg.norm(across.mean(0))) > 0.15 * outer or not _round_about(across, a):
         return None                                  # not round: a box's end (a hammer's head), not a vessel's
     # ... and spans the twin there: the wall next to it stands about as far from the axis (a round cap on a
     # handle's end, under a hammer's head reaching far out sideways, is no vessel's end either)
@@ -140,3 +132,73 @@ def end_face(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, face
     if outer < 0.6 * wall:
         return None
     return on, out
+
+
+def lip_point(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, size_m: float,
+              scale_floor_m: float = 0.0005, end_share: float = 0.25, min_reach: float = 0.6,
+              band_share: float = 0.1) -> np.ndarray | None:
+    """A tip on a round vessel's lip (a pitcher's spout): feature2twin (4, 4) with z out along the lip, level
+    with the rim, x up the vessel's axis toward the opening, origin at the lip's extreme point that way; None
+    when the twin is no vessel (no pinned axis of revolution) or the labelled points (K, 3) do not lie out on
+    its rim (a drill's or a screwdriver's tip lies on its own axis, a tip's own end).
+
+    A tool's tip is framed by the axis of the material around it; a spout has none: around it lies the
+    vessel's rim, whose axis is the vessel's. The spout is where the rim reaches farthest out from that
+    axis, in the direction of the labels (the side away from the handle)."""
+    axis = revolution_axis(points, normals, scale_floor_m)
+    if axis is None or not axis.pinned() or len(labelled) < 10:
+        return None
+    a = axis.direction
+    t = (points - axis.point) @ a
+    lo, hi = float(t.min()), float(t.max())
+    span = hi - lo
+    tl = float(np.median((labelled - axis.point) @ a))
+    if span <= 0 or lo + end_share * span < tl < hi - end_share * span:
+        return None
+    up = a if tl >= hi - end_share * span else -a               # toward the end the lip is at (the opening)
+    level = hi if up @ a > 0 else lo
+    rel_l = labelled - axis.point
+    across_l = rel_l - np.outer(rel_l @ a, a)
+    d = across_l.mean(0)
+    rel = points - axis.point
+    across = rel - np.outer(rel @ a, a)
+    near_end = np.abs(t - level) < band_share * span
+    wall = float(np.percentile(np.linalg.norm(across[near_end], axis=1), 50)) if near_end.sum() >= 10 else 0.0
+    if wall <= 0 or np.linalg.norm(d) < min_reach * wall or not _round_about(across[near_end], a):
+        return None                                 # the labels are not out on a rim round the axis (pliers' jaws)
+    d = d / np.linalg.norm(d)
+    radial = np.linalg.norm(across, axis=1)
+    for _ in range(3):      # the labels may lie to one side of the spout: centre on the rim's farthest reach
+        cone = near_end & (across @ d > np.cos(np.radians(45.0)) * radial)
+        if cone.sum() < 3:
+            break
+        far = cone & (radial > radial[cone].max() - 0.003)
+        d = across[far].mean(0)
+        d = d / np.linalg.norm(d)
+    side = np.cross(a, d)
+    beam = near_end & (np.abs(across @ side) < max(0.003, 0.05 * size_m)) & (across @ d > 0)
+    if beam.sum() < 3:
+        return None
+    reach = across[beam] @ d
+    front = points[beam][reach > reach.max() - 0.002]
+    origin = front[np.argmax(front @ up)] if len(front) else points[beam][np.argmax(reach)]
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = up, np.cross(d, up), d, origin
+    return T
+
+
+def _round_about(across: np.ndarray, a: np.ndarray, n_sectors: int = 36) -> bool:
+    """Whether points, given as their offsets (K, 3) across the axis direction a, go all round the axis at
+    about one distance: nearly every sector holds some, and the farthest reach of most sectors is within a
+    quarter of the others' (a vessel's end or rim; a box's end or a pair of jaws is not)."""
+    if len(across) < 30:
+        return False
+    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    ang = np.arctan2(across @ np.cross(a, e1), across @ e1)
+    sector = np.floor((ang + np.pi) / (2 * np.pi) * n_sectors).astype(int) % n_sectors
+    if len(np.unique(sector)) < 0.9 * n_sectors:
+        return False
+    r = np.linalg.norm(across, axis=1)
+    reach = np.array([r[sector == k].max() for k in np.unique(sector)])
+    return bool(np.percentile(reach, 10) >= 0.75 * np.percentile(reach, 90))

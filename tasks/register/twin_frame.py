@@ -15,7 +15,7 @@ from twinframe.core.artifacts import TwinFeature
 from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.core.lazy import lazy_import
-from twinframe.tasks.frame_axis import end_face
+from twinframe.tasks.frame_axis import end_face, lip_point
 from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 
 spatial = lazy_import("scipy.spatial")
@@ -76,6 +76,10 @@ def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tup
         return out
     if twin.feature_type == "edge":
         return _edge(L, S, o, centre, spacing, size)
+    lip = lip_point(S, S_n, L, size)
+    if lip is not None:                         # a spout: the rim's farthest reach, not an axis of its own
+        near_lip = np.linalg.norm(S - lip[:3, 3], axis=1) < max(0.004, 0.03 * size)
+        return lip, 0.0, S[near_lip] if near_lip.sum() >= 3 else L
     return _vertex(L, S, S_n, o, size)
 
 

@@ -190,16 +190,15 @@ def test_real_hammer_scan_against_the_procedural_twin():
     assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 6.0
 
 
-# The twin-frame completion does not yet place a spout's lip: the register stage then carries the twin's
-# frame from the labels alone. Nor a wrench's head face: it grows the face over the beam beside it (the
+# The twin-frame completion does not yet place a wrench's head face: it grows the face over the beam beside it (the
 # frame stage's refit on the real points cuts the face back to its wide part, so the wrench's demo still
 # lands within 1 mm).
 # Nor the scissors' blade edge: the upper blade lies on the edge's outward side and tilts its bisector (17 deg).
-_NOT_YET = {"spout", "head_face", "jaw_opening", "blade_edge"}
+_NOT_YET = {"head_face", "jaw_opening", "blade_edge"}
 
 
 @pytest.mark.parametrize("category, key", [
-    pytest.param(c, k, marks=pytest.mark.xfail(strict=True, reason="twin-frame completion of a spout, wrench head or scissors edge"))
+    pytest.param(c, k, marks=pytest.mark.xfail(strict=True, reason="twin-frame completion of a wrench head, pliers jaws or scissors edge"))
     if k in _NOT_YET else (c, k)
     for c in shapes.TOOL_CATEGORIES for k in shapes.make_object(c).features])
 def test_twin_frame_is_completed_from_a_one_sided_patch(category, key):
