@@ -48,6 +48,9 @@ class FrameConfig(BaseModel):
     axis_refit: bool = True                               # plane on a vessel's axis: the real axis turns a tilted prior
     axis_turn_deg: float = Field(7.5, gt=0.0, le=90.0)    # ... when it lies farther than this from the prior's z
     refit: bool = True                                    # False: report the registration's prior frame
+    min_feature_coverage: float = Field(0.2, ge=0.0, le=1.0)   # gate: the cloud showing less of the feature's
+    # sensor-facing neighbourhood than this lowers the confidence in proportion (tasks/frame_gate.py)
+    unseen_face: float = Field(0.4, ge=0.0, le=1.0)       # gate: a plane whose face the pose hides keeps this share
 
 
 def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None = None) -> FeatureFrame:

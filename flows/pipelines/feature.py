@@ -36,7 +36,7 @@ from twinframe.tasks import reconstruct as reconstruct_mod
 from twinframe.tasks import score as score_mod
 from twinframe.tasks import segment as segment_mod
 from twinframe.tasks import twin as twin_mod
-from twinframe.tasks.frame_gate import refuse_unsure
+from twinframe.tasks.frame_gate import refuse_unsure, weigh_evidence
 from twinframe.tasks.register import stage as register_mod
 
 
@@ -153,7 +153,9 @@ def _run_frame(inputs, cfg, backend, run_cfg):
     from twinframe.tasks.pictures.frame import frame_picture
 
     reg, twin, spec = inputs["register.registration"], inputs["reconstruct.twin_feature"], inputs["interpret.taskspec"]
-    frame = refuse_unsure(frame_mod.fit_frame(reg, spec.feature_type, cfg, twin), cfg.min_confidence, spec.feature)
+    frame = weigh_evidence(frame_mod.fit_frame(reg, spec.feature_type, cfg, twin), reg, cfg.min_feature_coverage,
+                           cfg.unseen_face)
+    frame = refuse_unsure(frame, cfg.min_confidence, spec.feature)
     return {"frame": frame, "picture": frame_picture(reg, frame)}
 
 

@@ -8,7 +8,7 @@ import pytest
 from twinframe.core.artifacts import FeatureFrame
 from twinframe.core.errors import PipelineError, RefusalError
 from twinframe.tasks.frame import FrameConfig
-from twinframe.tasks.frame_gate import refuse_unsure
+from twinframe.tasks.frame_gate import refuse_unsure, weigh_evidence
 from twinframe.tasks.models.offline.knowledge import KnowledgeInterpreter
 
 KB = """
@@ -90,3 +90,23 @@ def test_the_confidence_floor_refuses_below_and_keeps_at_or_above(confidence):
 
 def test_min_confidence_zero_refuses_nothing():
     assert refuse_unsure(_frame(0.0), 0.0).confidence == 0.0
+
+
+def _reg(coverage=1.0, seen=(1.0, 1.0), ring=0.0, hollow=0.0):
+    from types import SimpleNamespace
+    return SimpleNamespace(feature_coverage=coverage, patch_seen_share=seen, feature_ring_m=ring, feature_hollow_m=hollow)
+
+
+def test_a_frame_the_cloud_does_not_show_near_the_feature_is_refused():
+    cfg = FrameConfig()
+    weigh = lambda frame, reg: weigh_evidence(frame, reg, cfg.min_feature_coverage, cfg.unseen_face)   # noqa: E731
+    sure = _frame(0.85)
+    assert weigh(sure, _reg()).confidence == 0.85                     # the feature seen: nothing changes
+    missing = weigh(sure, _reg(coverage=0.05))                           # its neighbourhood absent from the cloud
+    with pytest.raises(RefusalError):
+        refuse_unsure(missing, cfg.min_confidence)
+    hidden = weigh(sure, _reg(seen=(0.0, 0.0)))                        # a face the pose turns away (upside down)
+    with pytest.raises(RefusalError):
+        refuse_unsure(hidden, cfg.min_confidence)
+    rim = weigh(sure, _reg(seen=(0.0, 0.0), ring=0.03))                # a rim is judged by its own refit
+    assert rim.confidence == 0.85
