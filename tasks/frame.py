@@ -25,7 +25,8 @@ class FrameConfig(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     min_confidence: float = Field(0.4, ge=0.0, le=1.0)    # a frame less sure than this is refused (tasks/frame_gate.py;
-    # 0.4: on benchmarks/real_objects.py it kept 42 of 43 right frames and refused 5 of 13 wrong ones)
+    # 0.4, with the evidence gate: on benchmarks/real_objects.py --captures 3 it kept 157 of 159 right frames and
+    # refused 7 of 9 wrong ones, on benchmarks/end_to_end.py kept 68 of 68 and refused 4 of 7; best on both: 0.35-0.4)
     plane_inlier_m: float = Field(0.002, gt=0.0)          # robust plane fit: residual scale floor
     normal_agreement_deg: float = Field(40.0, gt=0.0, le=90.0)  # labelled points facing farther from z are not the face
     max_refit_deg: float = Field(15.0, gt=0.0, le=90.0)   # a refit turning z farther from the prior is not trusted
@@ -48,6 +49,9 @@ class FrameConfig(BaseModel):
     axis_refit: bool = True                               # plane on a vessel's axis: the real axis turns a tilted prior
     axis_turn_deg: float = Field(7.5, gt=0.0, le=90.0)    # ... when it lies farther than this from the prior's z
     refit: bool = True                                    # False: report the registration's prior frame
+    min_feature_coverage: float = Field(0.2, ge=0.0, le=1.0)   # gate: the cloud showing less of the feature's
+    # sensor-facing neighbourhood than this lowers the confidence in proportion (tasks/frame_gate.py)
+    unseen_face: float = Field(0.4, ge=0.0, le=1.0)       # gate: a plane whose face the pose hides keeps this share
 
 
 def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None = None) -> FeatureFrame:
