@@ -14,6 +14,11 @@ wall time of one depth-image run with the upstream stages of its task cached (a 
 
     python benchmarks/scenes.py                 # every feature, 1 scene each
     python benchmarks/scenes.py --poses 3       # 3 scenes per feature
+    python benchmarks/scenes.py --isolate-only  # only the isolate stage on each scene (seconds, not minutes)
+
+--isolate-only runs the stages up to reconstruct once per task (cached), then the isolate stage alone on both
+input forms of every scene, and reports the pick accuracy only (RESULT scenes_isolate ...): a quick loop for work
+on the isolate stage; the RESULT scenes figure is the whole flow's.
 """
 from __future__ import annotations
 
@@ -41,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--only", default="", help="comma-separated categories")
     ap.add_argument("--failures", action="store_true", help="list the failed cases")
+    ap.add_argument("--isolate-only", action="store_true", help="run only the isolate stage (pick accuracy)")
     ap.add_argument("--real-dev", type=Path, default=REAL_DEV, help="the real-dev folder (default ../shared/data/real-dev)")
     args = ap.parse_args(argv)
     REAL_DEV = args.real_dev
@@ -60,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="twinframe-scenes-") as root, \
             ProcessPoolExecutor(max_workers=args.workers) as pool:
         jobs = [(e["id"], i, root, str(REAL_DEV)) for e in usable for i in range(args.poses)]
-        results = list(pool.map(_case, jobs))
+        results = list(pool.map(_isolate_case if args.isolate_only else _case, jobs))
+    if args.isolate_only:
+        return _isolate_report([r for r in results if r is not None], len(results), t0, args)
     rows = [r for r in results if r is not None]
     _table(rows)
     if args.failures:
@@ -138,6 +146,26 @@ def _case(job):
     global REAL_DEV
     entry_id, index, root, real_dev = job
     REAL_DEV = Path(real_dev)
+    built = _build_scene(entry_id, index)
+    if built is None:
+        return None
+    entry, picked, scene, truths, sizes, task = built
+    out = {"id": entry_id, "index": index, "category": entry["category"], "distractors": [e["category"] for e in picked]}
+    store = Path(root) / f"store-{_worker_id()}"          # one per worker: its task's upstream stages cache
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        _write_inputs(scene, tmp)
+        for form, ro in (("depth", {"depth": str(tmp / "depth.png"), "intrinsics": str(tmp / "intrinsics.json")}),
+                         ("cloud", {"point_cloud": str(tmp / "scene.npy")}),
+                         ("isolated", {"point_cloud": str(tmp / "isolated.npy")})):
+            out[form] = _run(_request(task), ro, store, scene,
+                             truths, sizes, entry.get("sign_agnostic", False))
+    return out
+
+
+def _build_scene(entry_id: str, index: int):
+    """(entry, distractor entries, scene, truth frames, feature sizes, task) of one case, or None when no pose
+    shows the feature."""
     from twinframe.core.errors import PipelineError
     from twinframe.tasks.simulate.capture import feature_samples
     from twinframe.tasks.simulate.scene import SceneConfig, simulate_scene
@@ -159,17 +187,72 @@ def _case(job):
     truths = [scene.object2camera @ f2o] + [scene.object2camera @ _frame(a) for a in entry.get("alt_frames", [])]
     sizes = [entry["feature_size_m"]] + list(entry.get("alt_feature_size_m", []))
     task = _tasks()[(entry["category"], entry["id"].split("__")[-1])]
+    return entry, picked, scene, truths, sizes, task
+
+
+def _isolate_case(job):
+    """One scene through the isolate stage alone, in both input forms: its pick and the stage's seconds."""
+    global REAL_DEV
+    entry_id, index, root, real_dev = job
+    REAL_DEV = Path(real_dev)
+    from twinframe.core.errors import TwinframeError
+    from twinframe.flows import api
+    from twinframe.flows.engine.store import ArtifactStore
+    from twinframe.flows.pipelines.capture_input import pick_of, read_capture
+    from twinframe.flows.pipelines.config import RealObject
+    from twinframe.tasks.isolate import isolate
+
+    built = _build_scene(entry_id, index)
+    if built is None:
+        return None
+    entry, picked, scene, _, _, task = built
+    store = ArtifactStore(Path(root) / f"store-{_worker_id()}")
     out = {"id": entry_id, "index": index, "category": entry["category"], "distractors": [e["category"] for e in picked]}
-    store = Path(root) / f"store-{_worker_id()}"          # one per worker: its task's upstream stages cache
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         _write_inputs(scene, tmp)
-        for form, ro in (("depth", {"depth": str(tmp / "depth.png"), "intrinsics": str(tmp / "intrinsics.json")}),
-                         ("cloud", {"point_cloud": str(tmp / "scene.npy")}),
-                         ("isolated", {"point_cloud": str(tmp / "isolated.npy")})):
-            out[form] = _run(_request(task), ro, store, scene,
-                             truths, sizes, entry.get("sign_agnostic", False))
+        data = {"flow": "feature", "task": _request(task), "real_object": {"point_cloud": str(tmp / "isolated.npy")}}
+        loaded = api.load(None, data=data)
+        res = api.execute(loaded, store=store, to_stage="reconstruct", use_prefect=False)
+        if res.error is not None:
+            raise res.error
+        twin = store.get_artifact(res.run.digests["reconstruct.twin_feature"])
+        length = store.get_artifact(res.run.digests["interpret.taskspec"]).tool_length_m
+        cfg = loaded.cfg.stages.isolate
+        for form, ro in (("depth", {"depth": tmp / "depth.png", "intrinsics": tmp / "intrinsics.json"}),
+                         ("cloud", {"point_cloud": tmp / "scene.npy"})):
+            ro = RealObject(**ro)
+            cloud, camera = read_capture(ro)
+            t0 = time.perf_counter()
+            try:
+                obj, iso = isolate(cloud, twin, camera, pick_of(ro), cfg, tool_length_m=length)
+                pick, why = _share_pick(obj.points, scene), iso.summary.get("reason", "")
+                if iso.summary.get("passthrough"):
+                    pick = "none"
+            except TwinframeError as e:
+                pick, why = "none", str(e)
+            out[form] = {"pick": pick, "why": why[:400], "seconds": time.perf_counter() - t0}
     return out
+
+
+def _isolate_report(rows: list[dict], n_jobs: int, t0: float, args) -> int:
+    for c in sorted({r["category"] for r in rows}):
+        picks = [r[f]["pick"] for r in rows if r["category"] == c for f in ("depth", "cloud")]
+        print(f"{c:<12} {len(picks) // 2:>4} scenes  pick ok {_mean([p == 'object' for p in picks]):.2f}  "
+              f"wrong {_mean([p == 'other' for p in picks]):.2f}")
+    for r in rows:
+        for form in ("depth", "cloud"):
+            if r[form]["pick"] != "object" and (args.failures or r[form]["pick"] == "other"):
+                print(f"  {r['id']} #{r['index']} {form} (beside {', '.join(r['distractors'])}): {r[form]['pick']}: "
+                      f"{r[form]['why']}")
+    picks = [r[f]["pick"] for r in rows for f in ("depth", "cloud")]
+    secs = [r[f]["seconds"] for r in rows for f in ("depth", "cloud")]
+    print(f"\npick accuracy {_mean([p == 'object' for p in picks]):.3f}, wrong object kept "
+          f"{_mean([p == 'other' for p in picks]):.3f}; isolate {np.median(secs):.2f} s median; {len(rows)} scenes "
+          f"({n_jobs - len(rows)} without a pose that shows the feature) in {(time.time() - t0) / 60:.1f} min")
+    print(f"RESULT scenes_isolate pick_accuracy={_mean([p == 'object' for p in picks]):.4f} "
+          f"wrong={_mean([p == 'other' for p in picks]):.4f} seconds_median={np.median(secs):.3f} cases={len(rows)}")
+    return 0
 
 
 def _request(task) -> str:
@@ -244,7 +327,11 @@ def _pick(res, store: Path, scene) -> str:
     st = ArtifactStore(store)
     if st.get_artifact(iso).summary.get("passthrough"):
         return "none"
-    pts = st.get_artifact(digest).points
+    return _share_pick(st.get_artifact(digest).points, scene)
+
+
+def _share_pick(pts: np.ndarray, scene) -> str:
+    """"object" when most of the points (camera frame) fall on the object's pixels, else "other"."""
     K = scene.K
     u = np.rint(K[0, 0] * pts[:, 0] / pts[:, 2] + K[0, 2]).astype(int)
     v = np.rint(K[1, 1] * pts[:, 1] / pts[:, 2] + K[1, 2]).astype(int)

@@ -60,6 +60,9 @@ class TaskSpec(JsonArtifact):
     feature_type: FeatureType
     image_prompt: str               # the text-to-image prompt for the four twins
     detection_query: str            # relation-based query (the feature paper, Figure 4)
+    # (shortest, longest) longest extent in metres of real tools of this kind, from the knowledge base: how
+    # large such a thing is in the world whatever the twin's size; None when not known
+    tool_length_m: Optional[tuple[float, float]] = None
     match_score: float = 1.0        # how well the request matched (1 for a model's own answer)
     matched_phrase: str = ""
     backend: str = "knowledge"

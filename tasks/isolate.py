@@ -50,6 +50,7 @@ class IsolateConfig(BaseModel):
     shape_weight: float = Field(0.1, ge=0.0)         # exponent of the footprint-and-height match in the score
     scale_free: float = Field(1.1, ge=1.0)           # registration scales within this factor of 1 cost nothing ...
     scale_sigma: float = Field(0.8, gt=0.0)          # ... beyond it the size prior falls off with this log-scale width
+    length_sigma: float = Field(0.2, gt=0.0)         # log width of the fall-off outside the tool's real length range
     merge_gap_m: float = Field(0.03, ge=0.0)          # clusters this close to a candidate may be parts of it
     n_merge_leaders: int = Field(2, ge=0)            # candidates (best first) that may take in such parts
     seed: int = 0
@@ -103,11 +104,14 @@ register_type(Isolation)
 
 
 def isolate(cloud: PointCloud, twin: TwinFeature, camera: CameraInfo, pick: Pick, cfg: IsolateConfig,
-            sensor2cloud: Optional[np.ndarray] = None) -> tuple[PointCloud, Isolation]:
+            sensor2cloud: Optional[np.ndarray] = None,
+            tool_length_m: Optional[tuple[float, float]] = None) -> tuple[PointCloud, Isolation]:
     """(object cloud, isolation): the points of the task's object in `cloud` (cloud coordinates; the sensor
-    at sensor2cloud (4, 4), identity when None), and what was seen. Without a support plane the cloud
-    passes through unchanged. Raises PipelineError when no object matches the twin or two match
-    equally, ConfigError when a pick names no object."""
+    at sensor2cloud (4, 4), identity when None), and what was seen. tool_length_m: (shortest, longest) longest
+    extent of real tools of the twin's kind (TaskSpec.tool_length_m), None when not known: the size prior is
+    then relative to the twin's size. Without a support plane the cloud passes through unchanged. Raises
+    PipelineError when no object matches the twin or two match equally, ConfigError when a pick names no
+    object."""
     S = np.eye(4) if sensor2cloud is None else np.asarray(sensor2cloud, np.float64)
     eye = S[:3, 3]
     full = np.asarray(cloud.points, np.float64)
@@ -129,7 +133,7 @@ def isolate(cloud: PointCloud, twin: TwinFeature, camera: CameraInfo, pick: Pick
                    "reason": "no support plane under the points: an isolated object, passed through unchanged"}
         return cloud, Isolation(summary, PointCloud(work, labels=labels.astype(np.int32)))
     try:
-        chosen, method = _choose(clusters, work, labels, twin, camera, pick, S, cfg, (n, d, eye))
+        chosen, method = _choose(clusters, work, labels, twin, camera, pick, S, cfg, (n, d, eye), tool_length_m)
     except _WholeObject as whole:
         labels[:] = -1
         summary = {"support": None, "clusters": [_jsonable(c) for c in clusters], "chosen": None,
@@ -271,7 +275,7 @@ def _summary(pts: np.ndarray, k: int, n: np.ndarray, d: float, eye: np.ndarray) 
 
 # ---------------------------------------------------------------- choosing the object
 
-def _choose(clusters, work, labels, twin, camera, pick: Pick, S, cfg, plane) -> tuple[int, str]:
+def _choose(clusters, work, labels, twin, camera, pick: Pick, S, cfg, plane, tool_length_m=None) -> tuple[int, str]:
     """Index into clusters of the object, and how it was chosen."""
     if pick.kind == "largest":
         return int(np.argmax([c["points"] for c in clusters])), "largest"
@@ -287,7 +291,7 @@ def _choose(clusters, work, labels, twin, camera, pick: Pick, S, cfg, plane) -> 
         return best, f"point {list(pick.point)}"
     if pick.kind == "box":
         return _pick_box(clusters, work, labels, camera, pick, S)
-    return _match(clusters, work, labels, twin, cfg, plane)
+    return _match(clusters, work, labels, twin, cfg, plane, tool_length_m)
 
 
 def _pick_box(clusters, work, labels, camera: CameraInfo, pick: Pick, S) -> tuple[int, str]:
@@ -310,7 +314,8 @@ def _pick_box(clusters, work, labels, camera: CameraInfo, pick: Pick, S) -> tupl
     return best, f"box {list(pick.box)}"
 
 
-def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane) -> tuple[int, str]:
+def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane,
+           tool_length_m: Optional[tuple[float, float]] = None) -> tuple[int, str]:
     """The cluster that best matches the twin. Every candidate (at most n_registered, the likeliest shapes first)
     gets a quick registration of the twin; its score is the registration's fitness x coverage, times a size prior
     on the scale the registration found and, softly, the footprint-and-height match to the twin's resting poses.
@@ -318,9 +323,13 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane)
     The registration decides because it sees the shape itself: a measuring cup's handle makes its footprint long
     where the twin's cup is round, yet the twin fits it; a knife's footprint is a spatula's, scaled down. The
     footprint match weighs little (shape_weight) for that reason, and the size prior is what tells the knife from
-    the spatula: the twin has its category's usual size, and another make rarely differs from it by far."""
+    the spatula. When the knowledge base says how long real tools of the kind are (tool_length_m), the prior is on
+    the candidate's length in the world: the twin fitted onto a 20 cm knife is a spatula too short to exist, while
+    a small mug the twin fits at 0.7 of its size is still a mug. Otherwise it is on the registration's scale: the
+    twin has its category's usual size, and another make rarely differs from it by far."""
     poses = _resting_dims(np.asarray(twin.mesh.vertices, np.float64), np.asarray(twin.mesh.faces, np.int64),
                           cfg.seed)
+    sizing = _Sizing(max(float(p.max()) for p in poses), tool_length_m)
     for c in clusters:
         c["shape_score"] = _shape_score(c, poses)
         c["score"] = c["shape_score"]
@@ -330,10 +339,10 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane)
         fitter = _QuickFit(twin, cfg)
         for i in order[:cfg.n_registered]:
             c = clusters[i]
-            _score(c, fitter.fit(work[labels == c["id"]]), cfg)
+            _score(c, fitter.fit(work[labels == c["id"]]), sizing, cfg)
         for i in order[cfg.n_registered:]:
             clusters[i]["score"] = 0.0                  # not registered: no evidence that it is the tool
-        _merge_split(clusters, work, labels, fitter, poses, cfg, plane)
+        _merge_split(clusters, work, labels, fitter, poses, sizing, cfg, plane)
     ranked = sorted(range(len(clusters)), key=lambda i: -clusters[i]["score"])
     best = ranked[0]
     top = clusters[best]["score"]
@@ -368,13 +377,28 @@ def _clearly_best(clusters: list[dict], ranked: list[int], cfg: IsolateConfig) -
     return len(ranked) == 1 or clusters[ranked[1]]["score"] < cfg.clear_ratio * best["score"]
 
 
-def _score(c: dict, fitted: tuple[float, float], cfg: IsolateConfig) -> None:
+@dataclass(frozen=True)
+class _Sizing:
+    """What the size prior knows: the twin's longest extent (m, measured as the clusters' are) and the range of
+    real tools' longest extent (m) when the knowledge base gives one."""
+
+    twin_length_m: float
+    tool_length_m: Optional[tuple[float, float]] = None
+
+
+def _score(c: dict, fitted: tuple[float, float], sizing: _Sizing, cfg: IsolateConfig) -> None:
     c["fit_score"], c["fit_scale"] = fitted
-    c["size_prior"] = _size_prior(c["fit_scale"], cfg)
+    if sizing.tool_length_m is None:
+        c["size_prior"] = _size_prior(c["fit_scale"], cfg)
+    else:
+        # the twin scaled onto the candidate says how long it is whole; what is seen of it is at least that long
+        c["length_m"] = max(c["fit_scale"] * sizing.twin_length_m, c["footprint_m"][0], c["height_m"])
+        c["size_prior"] = _length_prior(c["length_m"], sizing.tool_length_m, cfg)
     c["score"] = float(c["fit_score"] * c["size_prior"] * c["shape_score"] ** cfg.shape_weight)
 
 
-def _merge_split(clusters: list[dict], work, labels, fitter: "_QuickFit", poses, cfg: IsolateConfig, plane) -> None:
+def _merge_split(clusters: list[dict], work, labels, fitter: "_QuickFit", poses, sizing: _Sizing, cfg: IsolateConfig,
+                 plane) -> None:
     """Join to each leading candidate the clusters near it (within merge_gap_m) whose union with it matches the
     twin at least as well: a thin part seen edge-on or lost in the band (a mug's or measuring cup's handle, a
     drill's grip) splits one object in two, and the twin, which has that part, fits the union better. A
@@ -395,7 +419,7 @@ def _merge_split(clusters: list[dict], work, labels, fitter: "_QuickFit", poses,
                 continue
             union = _summary(np.concatenate([a, b]), lead["id"], n, d, eye)
             union["shape_score"] = _shape_score(union, poses)
-            _score(union, fitter.fit(np.concatenate([a, b])), cfg)
+            _score(union, fitter.fit(np.concatenate([a, b])), sizing, cfg)
             if union["score"] < lead["score"]:
                 continue
             labels[labels == other["id"]] = lead["id"]
@@ -410,6 +434,16 @@ def _size_prior(scale: float, cfg: IsolateConfig) -> float:
     width scale_sigma in log scale beyond it."""
     excess = max(0.0, abs(float(np.log(max(scale, 1e-6)))) - float(np.log(cfg.scale_free)))
     return float(np.exp(-(excess / cfg.scale_sigma) ** 2))
+
+
+def _length_prior(length_m: float, tool_length_m: tuple[float, float], cfg: IsolateConfig) -> float:
+    """1 for a candidate whose length lies in the range real tools of the kind have, falling off as a Gaussian of
+    width length_sigma in log length outside it. The range spans every make, so what lies outside is most likely
+    another kind of thing: the fall-off is steeper than the twin-relative prior's."""
+    lo, hi = tool_length_m
+    length = max(length_m, 1e-6)
+    excess = max(0.0, float(np.log(lo / length)), float(np.log(length / hi)))
+    return float(np.exp(-(excess / cfg.length_sigma) ** 2))
 
 
 class _WholeObject(Exception):
@@ -495,6 +529,8 @@ def _seen(clusters: list[dict]) -> str:
     for c in clusters[:6]:
         fp = c["footprint_m"]
         score = f", score {c['score']:.2f}" if "score" in c else ""
+        if "length_m" in c:               # the length the twin fitted onto it says it has, whole
+            score += f" as a {c['length_m'] * 100:.0f} cm tool"
         parts.append(f"object {c['id']}: {fp[0] * 100:.0f} x {fp[1] * 100:.0f} cm, {c['height_m'] * 100:.0f} cm high, "
                      f"{c['distance_m']:.2f} m away{score}")
     more = f" and {len(clusters) - 6} more" if len(clusters) > 6 else ""

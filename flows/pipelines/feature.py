@@ -122,14 +122,15 @@ def _run_isolate(inputs, cfg, backend, run_cfg):
 
     ro = run_cfg.real_object
     obj, iso = isolate_mod.isolate(inputs["input.cloud"], inputs["reconstruct.twin_feature"], inputs["input.camera"],
-                                   pick_of(ro), cfg, ro.sensor_pose)
+                                   pick_of(ro), cfg, ro.sensor_pose, inputs["interpret.taskspec"].tool_length_m)
     return {"object": obj, "isolation": iso, "picture": isolation_picture(iso, ro.sensor_pose)}
 
 
 ISOLATE = Stage(
     name="isolate", run=_run_isolate,
     outputs={"object": PointCloud, "isolation": isolate_mod.Isolation, "picture": Picture},
-    inputs=("input.cloud", "input.camera", "reconstruct.twin_feature"), config=isolate_mod.IsolateConfig,
+    inputs=("input.cloud", "input.camera", "reconstruct.twin_feature", "interpret.taskspec"),
+    config=isolate_mod.IsolateConfig,
     reads=("real_object.pick", "real_object.sensor_pose"),
     doc="real cloud or scene -> the task's object (support plane removed, objects clustered, the twin's match chosen)")
 

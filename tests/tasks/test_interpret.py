@@ -83,3 +83,43 @@ def test_editing_the_knowledge_base_changes_its_fingerprint(tmp_path):
     before = KnowledgeInterpreter.fingerprint_settings(s)
     (tmp_path / "kb.yaml").write_text((tmp_path / "kb.yaml").read_text().replace("hit it", "strike it"))
     assert KnowledgeInterpreter.fingerprint_settings(s) != before
+
+
+def test_every_tool_has_a_real_length_range_and_the_taskspec_carries_it(backend):
+    """The knowledge base says how long real tools of each kind are (configs/knowledge/sizes.yaml), with a source,
+    and interpret passes it on for the isolate stage's size prior."""
+    kb = KnowledgeBase.load(DEFAULT_KNOWLEDGE_DIR)
+    assert set(kb.tools) <= set(kb.sizes)
+    assert all(s.source.strip() and 0 < s.length_m[0] < s.length_m[1] < 1.0 for s in kb.sizes.values())
+    spec = interpret("flip the burger", InterpretConfig(), backend)
+    assert spec.tool == "spatula" and spec.tool_length_m == kb.sizes["spatula"].length_m
+
+
+def test_a_tool_without_a_size_gets_none_and_a_bad_or_conflicting_size_is_refused(tmp_path):
+    from twinframe.core.errors import ConfigError
+
+    task = """
+tasks:
+  - id: whisk_eggs
+    tool: whisk
+    target: bowl
+    action: whisking
+    feature: loop
+    feature_key: loop
+    feature_type: vertex
+    examples: [whisk the eggs]
+    image_prompt: a whisk
+    detection_query: where is the whisk
+"""
+    (tmp_path / "kb.yaml").write_text(task)
+    b = KnowledgeInterpreter(KnowledgeInterpreter.Settings(path=tmp_path))
+    assert b.interpret("whisk the eggs").tool_length_m is None
+    (tmp_path / "sizes.yaml").write_text("tool_sizes:\n  whisk: {length_m: [0.4, 0.2], source: shops}\n")
+    with pytest.raises(ConfigError, match="shortest < longest"):
+        KnowledgeBase.load(tmp_path)
+    (tmp_path / "sizes.yaml").write_text("tool_sizes:\n  whisk: {length_m: [0.2, 0.35], source: shops}\n")
+    assert KnowledgeInterpreter(KnowledgeInterpreter.Settings(path=tmp_path)).interpret("whisk the eggs").tool_length_m \
+        == (0.2, 0.35)
+    (tmp_path / "more.yaml").write_text("tool_sizes:\n  whisk: {length_m: [0.1, 0.35], source: other shops}\n")
+    with pytest.raises(ConfigError, match="given twice"):
+        KnowledgeBase.load(tmp_path)

@@ -234,3 +234,52 @@ def test_a_low_score_is_in_view_only_when_the_twin_fits_it_and_nothing_comes_nea
     assert not _clearly_best(cands((0.24, 0.74), (0.15, 0.60)), [0, 1], CFG)      # a neighbour comes near it
     assert not _clearly_best(cands((0.24, 0.40), (0.02, 0.10)), [0, 1], CFG)      # the twin fits it poorly
     assert not _clearly_best(cands((0.15, 0.85), (0.01, 0.10)), [0, 1], CFG)      # below the relative floor too
+
+
+def test_the_size_prior_is_on_the_tools_real_length_when_the_knowledge_base_gives_it():
+    """With the length range of real tools of the kind, a candidate the twin fits scaled to a length outside it
+    (a spatula twin on a 20 cm knife) is penalised, while one inside it is not, however far from the twin's own
+    size (a small mug the twin fits at 0.67 of its size)."""
+    from twinframe.tasks.isolate import _length_prior, _score, _Sizing
+
+    assert _length_prior(0.30, (0.24, 0.50), CFG) == 1.0
+    assert _length_prior(0.20, (0.24, 0.50), CFG) < 0.5 and _length_prior(0.70, (0.24, 0.50), CFG) < 0.5
+    assert _length_prior(0.22, (0.24, 0.50), CFG) > _length_prior(0.20, (0.24, 0.50), CFG)
+    mug = {"footprint_m": (0.10, 0.07), "height_m": 0.066, "shape_score": 1.0}
+    _score(mug, (0.74, 0.67), _Sizing(0.14), CFG)                    # relative to the twin: penalised
+    relative = mug["size_prior"]
+    _score(mug, (0.74, 0.67), _Sizing(0.14, (0.07, 0.18)), CFG)      # a 10 cm mug is a mug
+    assert relative < 0.9 and mug["size_prior"] == 1.0 and mug["length_m"] == pytest.approx(0.10)   # as seen
+    knife = {"footprint_m": (0.20, 0.013), "height_m": 0.039, "shape_score": 1.0}
+    _score(knife, (0.67, 0.66), _Sizing(0.30, (0.24, 0.50)), CFG)    # seen 20 cm long: too short for a spatula
+    assert knife["length_m"] == pytest.approx(0.20) and knife["score"] < 0.67 * 0.5
+
+
+@pytest.mark.slow
+def test_a_make_far_from_the_twins_size_is_kept_when_its_length_is_a_real_tools():
+    """A hammer at 0.6 of the twin's size beside one at 1.6, the range of real hammers' lengths (here set round the
+    small one) given: the small one is kept without a size penalty (relative to the twin it would get about 0.75),
+    and the large one, longer than any real hammer, is penalised."""
+    import trimesh
+
+    hammer = shapes.make_object("hammer")
+    v = np.asarray(hammer.vertices)
+    small = trimesh.Trimesh(v * 0.6, np.asarray(hammer.faces), process=False)
+    big = trimesh.Trimesh(v * 1.6, np.asarray(hammer.faces), process=False)
+    gt = hammer.features["striking_face"]
+    sc = simulate_scene(small, feature_samples(_scaled(gt.feature2object, 0.6), 0.6 * gt.extent_m, "plane"),
+                        [("hammer", big)], SceneConfig(resolution_px=(320, 320), seed=5))
+    pts, _ = sc.cloud()
+    length = float(np.ptp(v, axis=0).max())
+    obj, iso = isolate(PointCloud(pts), twin("hammer", "striking_face"), NO_CAMERA, Pick(), CFG,
+                       tool_length_m=(0.4 * length, 1.2 * length))
+    assert _object_share(obj, sc)[0] > 0.97, iso.summary["clusters"]
+    chosen = next(c for c in iso.summary["clusters"] if c["id"] == iso.summary["chosen"])
+    other = next(c for c in iso.summary["clusters"] if c["id"] != chosen["id"])
+    assert chosen["size_prior"] > 0.9 and other["size_prior"] < 0.5, iso.summary["clusters"]
+
+
+def _scaled(feature2object: np.ndarray, s: float) -> np.ndarray:
+    T = np.array(feature2object, np.float64)
+    T[:3, 3] *= s
+    return T

@@ -20,7 +20,7 @@ from typing import Literal, Optional
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from twinframe.core.artifacts import FeatureType, TaskSpec
 from twinframe.core.errors import ConfigError, PipelineError, RefusalError
@@ -53,9 +53,30 @@ class KnowledgeTask(BaseModel):
     detection_query: str
 
 
+class ToolSize(BaseModel):
+    """How large real tools of one kind are, as written under `tool_sizes:` in configs/knowledge/*.yaml.
+
+    length_m: (shortest, longest) of the object's longest extent (the long side of its bounding box: a
+    knife's overall length, a mug's height or its width with the handle, whichever is larger) over the makes
+    people own; wide enough for every make, because a candidate outside it is taken for another kind of thing.
+    source: where the numbers come from."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    length_m: tuple[float, float]
+    source: str = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        lo, hi = self.length_m
+        if not 0.0 < lo < hi:
+            raise ValueError(f"length_m must be [shortest, longest] with 0 < shortest < longest, got {list(self.length_m)}")
+        return self
+
+
 class _KnowledgeFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
     tasks: list[KnowledgeTask] = []
+    tool_sizes: dict[str, ToolSize] = {}   # tool -> how large real ones are; a tool without one: not known
     synonyms: dict[str, list[str]] = {}
     objects: dict[str, list[str]] = {}     # things people handle that no task here has a twin of
 
@@ -71,8 +92,9 @@ class KnowledgeBase:
     """Tasks and synonyms loaded from every YAML file of one folder."""
 
     def __init__(self, tasks: list[KnowledgeTask], synonyms: dict[str, list[str]], fingerprint: str,
-                 objects: dict[str, list[str]] | None = None):
+                 objects: dict[str, list[str]] | None = None, sizes: dict[str, ToolSize] | None = None):
         self.tasks = tasks
+        self.sizes = dict(sizes or {})
         self.fingerprint = fingerprint
         objects = {k: v for k, v in (objects or {}).items() if k not in {t.tool for t in tasks}}
         merged = {k: list(v) for k, v in synonyms.items()}
@@ -103,6 +125,7 @@ class KnowledgeBase:
         tasks: list[KnowledgeTask] = []
         synonyms: dict[str, list[str]] = {}
         objects: dict[str, list[str]] = {}
+        sizes: dict[str, ToolSize] = {}
         for f in files:
             text = f.read_bytes()
             try:
@@ -114,11 +137,16 @@ class KnowledgeBase:
                 synonyms.setdefault(concept, []).extend(words)
             for concept, words in kf.objects.items():
                 objects.setdefault(concept, []).extend(words)
+            for tool, size in kf.tool_sizes.items():
+                if tool in sizes and sizes[tool].length_m != size.length_m:
+                    raise ConfigError(f"knowledge base file {f.name}: tool_sizes.{tool} is given twice, as "
+                                      f"{list(sizes[tool].length_m)} and {list(size.length_m)}; keep one")
+                sizes[tool] = size
         ids = [t.id for t in tasks]
         dupes = sorted({i for i in ids if ids.count(i) > 1})
         if dupes:
             raise ConfigError(f"knowledge base {folder} defines task ids more than once: {', '.join(dupes)}")
-        return cls(tasks, synonyms, folder_fingerprint(folder), objects)
+        return cls(tasks, synonyms, folder_fingerprint(folder), objects, sizes)
 
     def concepts(self, text: str) -> str:
         """Text -> space-separated concept tokens (synonyms mapped, stopwords dropped)."""
@@ -241,6 +269,7 @@ class KnowledgeInterpreter:
         return TaskSpec(request=request, task_id=t.id, tool=t.tool, target=t.target, action=t.action,
                         feature=t.feature, feature_key=t.feature_key, feature_type=t.feature_type,
                         image_prompt=t.image_prompt, detection_query=t.detection_query,
+                        tool_length_m=size.length_m if (size := self.kb.sizes.get(t.tool)) else None,
                         match_score=round(top.score, 4), matched_phrase=top.phrase, backend="knowledge")
 
     def rank(self, request: str) -> list[Match]:
@@ -279,4 +308,4 @@ def _build_concept_map(synonyms: dict[str, list[str]]) -> dict[str, list[str]]:
     return out
 
 
-__all__ = ["KnowledgeInterpreter", "KnowledgeBase", "KnowledgeTask", "Match", "DEFAULT_KNOWLEDGE_DIR"]
+__all__ = ["KnowledgeInterpreter", "KnowledgeBase", "KnowledgeTask", "Match", "ToolSize", "DEFAULT_KNOWLEDGE_DIR"]
