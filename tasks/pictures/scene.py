@@ -51,6 +51,8 @@ def isolation_picture(isolation, sensor2cloud=None) -> Picture:
             rgb = (230, 90, 0) if is_chosen else (90, 90, 90)
             cv2.rectangle(img, (x0 - 4, y0 - 4), (x1 + 4, y1 + 4), rgb, 2 if is_chosen else 1, cv2.LINE_AA)
             score = f" {c['score']:.2f}" if "score" in c else ""
+            if "length_m" in c:                # the length the twin fitted onto it gives it, against the tool's range
+                score += f" {c['length_m'] * 100:.0f} cm"
             cv2.putText(img, f"#{c['id']}{score}{' chosen' if is_chosen else ''}", (x0 - 4, max(y0 - 10, 14)),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.5, rgb, 1, cv2.LINE_AA)
     cv2.putText(img, "sensor view: support plane grey, objects in colour", (10, 20), cv2.FONT_HERSHEY_SIMPLEX,
