@@ -10,10 +10,11 @@
 # not measured on any mesh of this project. A tool without an entry here gets a prior relative to its twin.
 tool_sizes:
   hammer:
-    length_m: [0.15, 0.50]
+    length_m: [0.12, 0.95]
     source: >-
-      claw hammers are sold 28-36 cm long (16-20 oz heads), stubby hammers from about 15 cm, tack and
-      pin hammers 25-30 cm, club and framing hammers up to about 45 cm
+      claw hammers are sold 28-36 cm long (16-20 oz heads), stubby and jeweller's hammers from about
+      12-15 cm, tack and pin hammers 25-30 cm, club hammers and mallets 25-40 cm, framing hammers up to
+      about 45 cm, and long-handled sledgehammers 60-90 cm
   screwdriver:
     length_m: [0.07, 0.50]
     source: >-
