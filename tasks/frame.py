@@ -124,9 +124,15 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
                 T, residual, agree, n_used, extent_fit = T2, r2, a2, n2, e2
         extent = extent_fit or extent
     else:
+        tip_offset = np.asarray(getattr(reg, "tip_offset_m", (0, 0, 0)), float)
+        n_axis = 0
         if cfg.tip_axis_refit and every_nrm is not None:
-            prior = _tip_axis(every, every_nrm, prior, cfg)
-        T, residual, agree, n_used = _vertex(pts, every, prior, np.asarray(getattr(reg, "tip_offset_m", (0, 0, 0)), float), cfg)
+            refit, n_axis = _tip_axis(every, every_nrm, prior, cfg)
+            if refit is not prior:      # on the real axis already: the twin's way from its seen tip to its own
+                prior, tip_offset = refit, np.zeros(3)     # axis (another make's nose) would move it off again
+        T, residual, agree, n_used = _vertex(pts, every, prior, tip_offset, cfg)
+        if n_used >= 3:                 # a tip found on an axis that the round part behind it fixed: the frame
+            n_used = max(n_used, n_axis)   # rests on those points too (a blunt collet has few points near its axis)
     support = min(1.0, n_used / (3.0 * cfg.min_points))
     fit_term = float(np.exp(-(residual / (2.0 * cfg.plane_inlier_m)) ** 2))
     confidence = fit_quality * support * agree * (0.5 + 0.5 * fit_term)
@@ -480,27 +486,28 @@ def _tip_axis(every, normals, prior, cfg):
     """prior (4, 4) turned onto the axis of the round part behind the tip on the real points (a drill's chuck
     and the motor housing in line with it: surfaces of revolution about the drilling axis), its origin
     moved across onto that axis; prior itself when that axis is not pinned, or turns z by less than 2 deg
-    (no better) or more than twice max_refit_deg (another part)."""
+    (no better) or more than twice max_refit_deg (another part). Also the number of real points the axis
+    was fitted on (0 when prior is returned)."""
     z0, o0 = prior[:3, 2], prior[:3, 3]
     rel = every - o0
     d = rel @ z0
     lateral = np.linalg.norm(rel - np.outer(d, z0), axis=1)
     sel = (d > -cfg.tip_axis_depth_m) & (d < 0.5 * cfg.vertex_window_m) & (lateral < cfg.tip_axis_radius_m)
     if sel.sum() < 30:
-        return prior
+        return prior, 0
     axis = revolution_axis(every[sel], normals[sel], 0.5 * cfg.plane_inlier_m)
     if axis is None or not axis.pinned():
-        return prior
+        return prior, 0
     a = axis.direction if axis.direction @ z0 >= 0 else -axis.direction
     turn = _angle(a, z0)
     rel_a = every[sel] - axis.point
     radius = float(np.median(np.linalg.norm(rel_a - np.outer(rel_a @ a, a), axis=1)))
     if not 2.0 <= turn <= 2.0 * cfg.max_refit_deg or radius < cfg.tip_axis_min_radius_m:
-        return prior
+        return prior, 0
     origin = axis.point + a * float((o0 - axis.point) @ a)
     if np.linalg.norm(origin - o0) > cfg.tip_axis_radius_m:
-        return prior
-    return frame_from_axes(origin, a, orthogonal_unit(prior[:3, 0], a), z_is_unit=True)
+        return prior, 0
+    return frame_from_axes(origin, a, orthogonal_unit(prior[:3, 0], a), z_is_unit=True), int(sel.sum())
 
 
 def _robust_plane(pts, z0, o0, scale_floor, iterations: int = 8):

@@ -17,18 +17,20 @@ from twinframe.tasks.register.align import (
     with_flips,
 )
 from twinframe.tasks.register.prep import PreparedCloud, downsample
+from twinframe.tasks.register.tip import tip_support
 from twinframe.tasks.register.twin import TwinSample
 
 
 def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndarray, extent_twin: float,
-                  cfg, diag: list[dict[str, Any]]) -> tuple[Poses, np.ndarray]:
+                  cfg, diag: list[dict[str, Any]], feature_type: str = "") -> tuple[Poses, np.ndarray]:
     """(global twin2cloud similarity, feature-neighbourhood twin2cloud (4, 4) affine); cfg is a RegisterConfig.
 
     1. every viewing direction of the twin at every roll, scaled to the cloud's silhouette, a few
        coarse ICP steps each on a handful of points, ranked by two-sided agreement;
     2. the best distinct ones at three scales, coarse two-sided ICP;
     3. the best few plus the half-turns of the best (symmetric twins), fine ICP, chosen by a sharp
-       two-sided score with a small preference for poses under which the sensor sees the feature;
+       two-sided score with a small preference for poses under which the sensor sees the feature and, for a
+       tip (feature_type "vertex"), for poses whose tip the real points bear out (tasks/register/tip.py);
     4. the feature's neighbourhood refined on its own, affinely (the real object's other proportions).
     """
     rng = np.random.default_rng(cfg.seed)
@@ -59,10 +61,14 @@ def align_default(tw: TwinSample, prepared: PreparedCloud, feature2twin: np.ndar
     fine_score = soft_agreement(fine, twin_f, tw.scene, cloud_f, 0.8 * vox)
     seen = feature_visibility(fine, tw)
     ranked = fine_score * (1.0 + cfg.feature_view_prior * seen)
+    tip = np.ones(len(fine.s))
+    if feature_type == "vertex" and cfg.tip_cue > 0:
+        tip = tip_support(fine, tw.points, feature2twin, prepared.points, 2.0 * local_radius(extent_twin, tw.size_m))
+        ranked = ranked * (1.0 - cfg.tip_cue + cfg.tip_cue * tip)
     best = int(np.argmax(ranked))
     rival = rival_share(fine, ranked, best, feature2twin, extent_twin)
     diag.append({"step": "fine", "finalists": int(len(fine.s)), "scores": [float(x) for x in fine_score],
-                 "feature_seen": [float(x) for x in seen], "chosen": best,
+                 "feature_seen": [float(x) for x in seen], "tip_support": [float(x) for x in tip], "chosen": best,
                  "scale": float(fine.s[best]), "rival_share": rival})
     global_pose = fine.take(best)
     if not cfg.local_refine:

@@ -46,6 +46,7 @@ class RegisterConfig(BaseModel):
     local_refine: bool = True                        # refine the feature's neighbourhood on its own (affine)
     local_stiffness: float = Field(3e-4, ge=0.0)     # how strongly that refinement is held to the global similarity
     feature_view_prior: float = Field(0.15, ge=0.0)   # tie-break: weight for poses under which the sensor sees the feature
+    tip_cue: float = Field(0.8, ge=0.0, le=1.0)      # vertex: share of a pose's score resting on real points at its tip
     sensor2cloud: Optional[tuple[tuple[float, ...], ...]] = None   # (4, 4) sensor pose; None = cloud in sensor frame
     max_points: int = Field(120_000, ge=1000)        # a denser capture (full resolution) keeps every k-th point
     seed: int = 0
@@ -137,7 +138,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     diag.append({"step": "prepare_twin", "hull_points": int(len(tw.points)), "feature_points": int(tw.label.sum()),
                  "twin_size_m": tw.size_m, "feature_axial": bool(axial)})
     if cfg.method == "default":
-        global_pose, local_map = align_default(tw, prepared, feature2twin, extent_twin, cfg, diag)
+        global_pose, local_map = align_default(tw, prepared, feature2twin, extent_twin, cfg, diag,
+                                              twin.feature_type)
     else:
         from twinframe.tasks.register.baselines import BASELINES
         global_pose, local_map = BASELINES[cfg.method](tw, twin, prepared, feature2twin, extent_twin, cfg, diag)

@@ -301,3 +301,33 @@ def test_a_vertex_prior_8_deg_askew_is_turned_onto_the_axis_of_the_round_chuck_b
     assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.004
     kept = fit_frame(_registration(pts, nrm, labels, prior, extent=0.0), "vertex", FrameConfig(tip_axis_refit=False))
     assert _angle(kept.z_axis, truth[:3, 2]) > 7.0
+
+
+def test_a_tip_on_the_refit_axis_stays_on_it_and_a_blunt_collet_is_trusted_for_the_round_part_behind_it():
+    """A twin with a long chuck on an impact driver's short collet: the prior 30 mm ahead of the real tip and 8 deg
+    askew, and the twin's way from its seen tip to its axis (tip_offset_m) 7 mm off for this nose. The tip comes
+    out on the real axis, and the few points of the flat collet face near the axis do not make it unsure."""
+    rng = np.random.default_rng(5)
+    truth = frame_matrix([0.01, 0.02, 0.40], [0.2, 1.0, 0.1], [1.0, 0, 0])
+    n = 3000
+    t = rng.uniform(-0.05, 0.0, n)
+    r = np.where(t > -0.015, 0.010, 0.030)                           # a 10 mm collet before a 30 mm housing
+    a = rng.uniform(-0.2, np.pi + 0.2, n)                            # the side the sensor sees
+    side = np.stack([r * np.cos(a), r * np.sin(a), t], 1)
+    face_r, face_a = 0.010 * np.sqrt(rng.random(300)), rng.uniform(0, 2 * np.pi, 300)
+    face = np.stack([face_r * np.cos(face_a), face_r * np.sin(face_a), np.zeros(300)], 1)   # the flat collet end
+    local = np.concatenate([side, face])
+    nl = np.concatenate([np.stack([np.cos(a), np.sin(a), np.zeros(n)], 1), np.tile([0, 0, 1.0], (300, 1))])
+    pts = local @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.0003, (len(local), 3))
+    nrm = nl @ truth[:3, :3].T
+    prior = truth.copy()
+    prior[:3, :3] = _rot(truth[:3, 0], 8) @ truth[:3, :3]
+    prior[:3, 3] = truth[:3, 3] + 0.03 * prior[:3, 2]
+    labels = (local[:, 2] > -0.01).astype(int)
+    reg = _registration(pts, nrm, labels, prior, extent=0.0)
+    reg = Registration(reg.transforms, reg.fitness, reg.inlier_rmse_m, reg.labelled_cloud, "vertex", 0.0, "default",
+                       (), tip_offset_m=tuple(0.007 * truth[:3, 0]))
+    frame = fit_frame(reg, "vertex", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.003
+    assert _angle(frame.z_axis, truth[:3, 2]) < 3.0
+    assert frame.confidence >= FrameConfig().min_confidence

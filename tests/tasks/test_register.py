@@ -247,3 +247,32 @@ def test_a_full_resolution_capture_is_thinned_to_an_even_share_with_the_same_fra
     assert np.linalg.norm(np.array(frame.origin) - gt[:3, 3]) < 0.004
     assert np.degrees(np.arccos(np.dot(frame.z_axis, gt[:3, 2]))) < 3.0
     assert [d["step"] for d in reg.diagnostics][0] == "prepare_cloud"          # a normal capture is not thinned
+
+
+def _drill_like(rng, n=6000):
+    """Points of a drill-like body along +x: a 30 mm housing from x = 0 to 0.15 and a 10 mm collet to its tip at
+    x = 0.165 (the feature), and the frame of that tip (z = +x)."""
+    x = np.concatenate([rng.uniform(0.0, 0.15, n), rng.uniform(0.15, 0.165, n // 6)])
+    r = np.where(x > 0.15, 0.010, 0.030)
+    a = rng.uniform(0, 2 * np.pi, len(x))
+    pts = np.stack([x, r * np.cos(a), r * np.sin(a)], 1)
+    tip = np.eye(4)
+    tip[:3, :3] = np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])     # columns x, y, z: z = +x
+    tip[:3, 3] = (0.165, 0, 0)
+    return pts, tip
+
+
+def test_the_tip_cue_prefers_the_pose_whose_tip_ends_the_real_material_on_its_axis():
+    from twinframe.tasks.register.align import Poses
+    from twinframe.tasks.register.tip import tip_support
+
+    rng = np.random.default_rng(3)
+    twin, tip = _drill_like(rng)
+    cloud = _drill_like(rng)[0] * 0.95 + np.array([0.01, 0, 0])        # another make, a little shorter
+    half_turn = np.diag([-1.0, 1.0, -1.0])                               # end for end about y
+    poses = Poses(np.ones(3), np.stack([np.eye(3), half_turn, np.eye(3)]),
+                  np.array([[0, 0, 0], [0.095, 0, 0], [-0.10, 0, 0]], float))
+    support = tip_support(poses, twin, tip, cloud, 0.06)
+    assert support[0] == pytest.approx(1.0)           # at the collet: the material ends at the tip
+    assert support[1] < 0.05                          # turned end for end: the tip in the air behind the housing
+    assert support[2] < 0.2                           # 10 cm back: the tip inside the housing, material ahead
