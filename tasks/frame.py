@@ -84,6 +84,8 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
             prior, axis, face = turned
             if face is not None:
                 pts, nrm = every[face], every_nrm[face]
+        elif float(getattr(reg, "feature_ring_m", 0.0)) <= 0:
+            axis = _local_axis(every, every_nrm, prior, extent, cfg)
     ring = float(getattr(reg, "feature_ring_m", 0.0))
     rim = None
     if cfg.refit and cfg.rim_refit and feature_type == "plane":
@@ -250,6 +252,23 @@ def _turn_to_axis(every, normals, prior, extent, cfg, rim: bool):
         origin = axis.point + a * t_end
     T = frame_from_axes(origin, a, orthogonal_unit(prior[:3, 0], a), z_is_unit=True)
     return T, axis, face
+
+
+def _local_axis(every, normals, prior, extent, cfg):
+    """The real vessel's axis from its points within the feature's size of the prior's axis (a pan's long handle
+    and whatever else lies beyond would pull a fit over every point askew), when it is pinned and lies within
+    axis_turn_deg of the prior's z (a farther one is _turn_to_axis's); else None. A partly seen face (a pan's
+    floor behind its wall, a bottom seen from the side) has its middle off centre; the axis has not."""
+    if normals is None or extent <= 0:
+        return None
+    z0, o0 = prior[:3, 2], prior[:3, 3]
+    rel = every - o0
+    near = np.linalg.norm(rel - np.outer(rel @ z0, z0), axis=1) < extent
+    axis = revolution_axis(every[near], normals[near], cfg.plane_inlier_m)
+    if axis is None or not axis.pinned() or min(_angle(axis.direction, z0), _angle(-axis.direction, z0)) > \
+            cfg.axis_turn_deg:
+        return None
+    return axis
 
 
 def _on_line(p: np.ndarray, d: np.ndarray, q: np.ndarray, n: np.ndarray) -> np.ndarray:

@@ -331,3 +331,31 @@ def test_a_tip_on_the_refit_axis_stays_on_it_and_a_blunt_collet_is_trusted_for_t
     assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.003
     assert _angle(frame.z_axis, truth[:3, 2]) < 3.0
     assert frame.confidence >= FrameConfig().min_confidence
+
+
+def test_a_pan_floor_seen_past_its_wall_is_centred_on_the_real_pans_axis_not_on_the_part_seen():
+    """A frying pan's floor (a 60 mm disk) half hidden behind its wall from an oblique view, a long handle off one
+    side: the middle of the floor seen is 20 mm off centre, the axis of the pan's wall and floor near the prior
+    is not (the handle, beyond the feature's size of it, does not tilt that fit)."""
+    rng = np.random.default_rng(11)
+    truth = frame_matrix([0.03, -0.02, 0.55], [0.1, -0.3, 1.0], [1.0, 0, 0])
+    r, a = 0.06 * np.sqrt(rng.random(4000)), rng.uniform(0, 2 * np.pi, 4000)
+    floor = np.stack([r * np.cos(a), r * np.sin(a), np.zeros(4000)], 1)
+    floor = floor[floor[:, 0] > -0.02]                                   # the part the wall leaves in view
+    wa, wh = rng.uniform(0, 2 * np.pi, 3000), rng.uniform(0.0, 0.04, 3000)
+    wall = np.stack([0.06 * np.cos(wa), 0.06 * np.sin(wa), wh], 1)
+    wall_n = -np.stack([np.cos(wa), np.sin(wa), np.zeros(3000)], 1)      # the inside of the wall faces the axis
+    hx, ha = rng.uniform(0.07, 0.22, 1500), rng.uniform(0, 2 * np.pi, 1500)
+    handle = np.stack([hx, 0.01 * np.cos(ha), 0.03 + 0.01 * np.sin(ha)], 1)
+    handle_n = np.stack([np.zeros(1500), np.cos(ha), np.sin(ha)], 1)
+    local = np.concatenate([floor, wall, handle])
+    nl = np.concatenate([np.tile([0, 0, 1.0], (len(floor), 1)), wall_n, handle_n])
+    pts = local @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.0003, (len(local), 3))
+    nrm = nl @ truth[:3, :3].T
+    labels = np.concatenate([np.ones(len(floor), int), np.zeros(len(wall) + len(handle), int)])
+    reg = _registration(pts, nrm, labels, truth, extent=0.12)
+    reg = Registration(reg.transforms, reg.fitness, reg.inlier_rmse_m, reg.labelled_cloud, "plane", 0.12, "default",
+                       (), feature_axial=True)
+    frame = fit_frame(reg, "plane", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.003
+    assert _angle(frame.z_axis, truth[:3, 2]) < 1.0
