@@ -143,14 +143,10 @@ def _frame(f: dict) -> np.ndarray:
 
 def _case(job):
     """One scene: the depth-image run, the cloud run and the isolated run, each with its result."""
-    global REAL_DEV
-    entry_id, index, root, real_dev = job
-    REAL_DEV = Path(real_dev)
-    built = _build_scene(entry_id, index)
+    built = _job_scene(job)
     if built is None:
         return None
-    entry, picked, scene, truths, sizes, task = built
-    out = {"id": entry_id, "index": index, "category": entry["category"], "distractors": [e["category"] for e in picked]}
+    (entry, picked, scene, truths, sizes, task), out, root = built
     store = Path(root) / f"store-{_worker_id()}"          # one per worker: its task's upstream stages cache
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -161,6 +157,19 @@ def _case(job):
             out[form] = _run(_request(task), ro, store, scene,
                              truths, sizes, entry.get("sign_agnostic", False))
     return out
+
+
+def _job_scene(job):
+    """(_build_scene's tuple, the case's result row so far, the store root) of a worker's job, or None."""
+    global REAL_DEV
+    entry_id, index, root, real_dev = job
+    REAL_DEV = Path(real_dev)
+    built = _build_scene(entry_id, index)
+    if built is None:
+        return None
+    entry, picked = built[0], built[1]
+    out = {"id": entry_id, "index": index, "category": entry["category"], "distractors": [e["category"] for e in picked]}
+    return built, out, root
 
 
 def _build_scene(entry_id: str, index: int):
@@ -192,9 +201,6 @@ def _build_scene(entry_id: str, index: int):
 
 def _isolate_case(job):
     """One scene through the isolate stage alone, in both input forms: its pick and the stage's seconds."""
-    global REAL_DEV
-    entry_id, index, root, real_dev = job
-    REAL_DEV = Path(real_dev)
     from twinframe.core.errors import TwinframeError
     from twinframe.flows import api
     from twinframe.flows.engine.store import ArtifactStore
@@ -202,12 +208,11 @@ def _isolate_case(job):
     from twinframe.flows.pipelines.config import RealObject
     from twinframe.tasks.isolate import isolate
 
-    built = _build_scene(entry_id, index)
+    built = _job_scene(job)
     if built is None:
         return None
-    entry, picked, scene, _, _, task = built
+    (entry, picked, scene, _, _, task), out, root = built
     store = ArtifactStore(Path(root) / f"store-{_worker_id()}")
-    out = {"id": entry_id, "index": index, "category": entry["category"], "distractors": [e["category"] for e in picked]}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         _write_inputs(scene, tmp)
