@@ -63,16 +63,7 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     """
     if feature_type not in FEATURE_TYPES:
         raise ConfigError(f"frame: feature type {feature_type!r} is not one of {', '.join(FEATURE_TYPES)}")
-    if "feature2cloud_prior" in reg.transforms:
-        prior = np.asarray(reg.transforms["feature2cloud_prior"], np.float64)
-    elif twin is not None and "feature_twin2cloud" in reg.transforms:
-        from twinframe.tasks.register.stage import carry_frame
-        from twinframe.tasks.register.twin_frame import twin_feature_frame
-        feature2twin, _ = twin_feature_frame(twin)
-        prior = carry_frame(np.asarray(reg.transforms["feature_twin2cloud"], np.float64), feature2twin, feature_type)
-    else:
-        raise PipelineError(f"frame: the registration holds transforms {sorted(reg.transforms)} but not "
-                            f"feature2cloud_prior; re-run the register stage")
+    prior = _prior(reg, feature_type, twin)
     cloud = reg.labelled_cloud
     labels = np.zeros(len(cloud.points), bool) if cloud.labels is None else np.asarray(cloud.labels) == 1
     every = np.asarray(cloud.points, np.float64)
@@ -143,6 +134,31 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
     fit_term = float(np.exp(-(residual / (2.0 * cfg.plane_inlier_m)) ** 2))
     confidence = fit_quality * support * agree * (0.5 + 0.5 * fit_term)
     return _frame(T, feature_type, confidence, n_used, residual, extent)
+
+
+def tip_pinned(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None = None) -> bool:
+    """Whether fit_frame's tip rests on the axis of the real round part behind it (a drill's chuck): such a
+    tip is found on the real points themselves, so how little of the twin's feature the cloud shows under
+    the registered pose says nothing against it."""
+    cloud = reg.labelled_cloud
+    if feature_type != "vertex" or not (cfg.refit and cfg.tip_axis_refit) or cloud.normals is None:
+        return False
+    prior = _prior(reg, feature_type, twin)
+    refit, _ = _tip_axis(np.asarray(cloud.points, np.float64), np.asarray(cloud.normals, np.float64), prior, cfg)
+    return refit is not prior
+
+
+def _prior(reg, feature_type: str, twin: TwinFeature | None) -> np.ndarray:
+    """The registration's feature2cloud (4, 4), where a frame's fit starts."""
+    if "feature2cloud_prior" in reg.transforms:
+        return np.asarray(reg.transforms["feature2cloud_prior"], np.float64)
+    if twin is not None and "feature_twin2cloud" in reg.transforms:
+        from twinframe.tasks.register.stage import carry_frame
+        from twinframe.tasks.register.twin_frame import twin_feature_frame
+        feature2twin, _ = twin_feature_frame(twin)
+        return carry_frame(np.asarray(reg.transforms["feature_twin2cloud"], np.float64), feature2twin, feature_type)
+    raise PipelineError(f"frame: the registration holds transforms {sorted(reg.transforms)} but not "
+                        f"feature2cloud_prior; re-run the register stage")
 
 
 def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):

@@ -154,8 +154,9 @@ def _run_frame(inputs, cfg, backend, run_cfg):
     from twinframe.tasks.pictures.frame import frame_picture
 
     reg, twin, spec = inputs["register.registration"], inputs["reconstruct.twin_feature"], inputs["interpret.taskspec"]
-    frame = weigh_evidence(frame_mod.fit_frame(reg, spec.feature_type, cfg, twin), reg, cfg.min_feature_coverage,
-                           cfg.unseen_face)
+    frame = frame_mod.fit_frame(reg, spec.feature_type, cfg, twin)
+    pinned = frame_mod.tip_pinned(reg, spec.feature_type, cfg, twin)     # found on the real points themselves
+    frame = weigh_evidence(frame, reg, 0.0 if pinned else cfg.min_feature_coverage, cfg.unseen_face)
     frame = refuse_unsure(frame, cfg.min_confidence, spec.feature)
     return {"frame": frame, "picture": frame_picture(reg, frame)}
 
