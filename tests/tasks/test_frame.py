@@ -359,3 +359,25 @@ def test_a_pan_floor_seen_past_its_wall_is_centred_on_the_real_pans_axis_not_on_
     frame = fit_frame(reg, "plane", FrameConfig())
     assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.003
     assert _angle(frame.z_axis, truth[:3, 2]) < 1.0
+
+
+def test_a_tip_is_pinned_by_a_real_round_part_behind_it_and_not_by_a_flat_one():
+    """tip_pinned says when the vertex frame rests on the real points' own axis (a drill's chuck): the evidence gate
+    then does not hold the twin's labels against it. A flat blade behind the tip pins nothing."""
+    from twinframe.tasks.frame import tip_pinned
+
+    rng = np.random.default_rng(7)
+    truth = frame_matrix([0.0, 0.03, 0.45], [0.3, 1.0, 0.2], [1.0, 0, 0])
+    t, a = rng.uniform(-0.05, 0.0, 3000), rng.uniform(-0.2, np.pi + 0.2, 3000)
+    chuck = np.stack([0.012 * np.cos(a), 0.012 * np.sin(a), t], 1)
+    chuck_n = np.stack([np.cos(a), np.sin(a), np.zeros(3000)], 1)
+    blade = np.stack([rng.uniform(-0.012, 0.012, 3000), np.zeros(3000), t], 1)
+    blade_n = np.tile([0, 1.0, 0], (3000, 1))
+    prior = truth.copy()
+    prior[:3, :3] = _rot(truth[:3, 0], 8) @ truth[:3, :3]           # askew enough for the axis refit to turn it
+    for local, nl, pinned in ((chuck, chuck_n, True), (blade, blade_n, False)):
+        pts = local @ truth[:3, :3].T + truth[:3, 3] + rng.normal(0, 0.0003, (len(local), 3))
+        reg = _registration(pts, nl @ truth[:3, :3].T, (local[:, 2] > -0.01).astype(int), prior, extent=0.0)
+        assert tip_pinned(reg, "vertex", FrameConfig()) is pinned
+        assert tip_pinned(reg, "vertex", FrameConfig(tip_axis_refit=False)) is False
+        assert tip_pinned(reg, "plane", FrameConfig()) is False
