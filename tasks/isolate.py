@@ -356,13 +356,14 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane,
                             f"view, or choose it with real_object.pick: largest | nearest | {{point: [x, y, z]}} | "
                             f"{{box: [u0, v0, u1, v1]}}")
     # A "plane" that is a face of the object itself (a drill's flat flank in a capture of the drill alone) leaves
-    # part of the object as a candidate: the whole cloud, plane included, then fits the twin better than it does.
-    # On a table the whole cloud fits worse: the table's points are not the twin's.
+    # part of the object as a candidate: the whole cloud, plane included, then fits the twin about as well as that
+    # part or better (a part the twin fits scaled down, a box's lid, fits it well too). On a table the whole cloud
+    # fits far worse: the table's points are not the twin's.
     whole = (fitter if fitter is not None else _QuickFit(twin, cfg)).fit(work)[0]
     part = float(clusters[best].get("fit_score", 0.0))
-    if whole >= cfg.min_match and whole > part:
-        raise _WholeObject(f"the whole cloud fits the twin (fit {whole:.2f}) better than any object on the plane "
-                           f"(best {part:.2f}): the plane is a face of the object, passed through unchanged")
+    if whole >= cfg.min_match and whole >= cfg.ambiguity_ratio * part:
+        raise _WholeObject(f"the whole cloud fits the twin (fit {whole:.2f}) about as well as the best object on the "
+                           f"plane or better (fit {part:.2f}): the plane is a face of the object, passed through unchanged")
     if len(ranked) > 1 and clusters[ranked[1]]["score"] >= cfg.ambiguity_ratio * top:
         a, b = clusters[best], clusters[ranked[1]]
         raise PipelineError(f"isolate: two objects match the twin about equally (object {a['id']} score "

@@ -174,6 +174,27 @@ def test_a_face_of_the_object_with_a_bump_on_it_is_not_a_table():
     assert out is cloud and iso.summary["passthrough"] and "face of the object" in iso.summary["reason"]
 
 
+def test_a_part_on_a_face_of_the_object_is_not_chosen_though_the_twin_fits_it_scaled_down():
+    """A real length range wide enough for the part standing on the object's flat face (a drill alone, cut at its
+    flank): the twin fits the part scaled down, but the whole cloud about as well, so the cloud passes through."""
+    import trimesh
+
+    from twinframe.core.artifacts import Mesh, TwinFeature
+
+    body = trimesh.creation.box(extents=(0.20, 0.15, 0.05))
+    part = trimesh.creation.box(extents=(0.05, 0.04, 0.02))
+    part.apply_translation((0.02, 0.01, 0.035))
+    mesh = trimesh.util.concatenate([body, part])
+    twin_mesh = TwinFeature(Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.zeros(len(mesh.vertices), np.int64)),
+                            np.asarray(mesh.vertices)[:8], "plane")
+    T = np.eye(4)
+    T[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
+    T[:3, 3] = (0.0, 0.0, 0.45)
+    cloud = simulate_capture(mesh, T, CaptureConfig(resolution_px=(320, 240), outlier_fraction=0.0))
+    out, iso = isolate(cloud, twin_mesh, NO_CAMERA, Pick(), CFG, None, (0.01, 1.0))
+    assert out is cloud and iso.summary["passthrough"] and "face of the object" in iso.summary["reason"]
+
+
 def test_the_support_band_follows_the_sensor_noise_and_keeps_a_plate_floor():
     """A plate's floor stands a few millimetres over the table: a band set by the plane fit's own noise keeps it,
     where a fixed RANSAC band would take it for table."""
