@@ -153,23 +153,29 @@ def test_stable_faces_of_a_box_are_its_six_faces(seed):
     assert abs(best[big[0]]) > 0.99
 
 
-def test_a_face_of_the_object_with_a_bump_on_it_is_not_a_table():
-    """A broad flat face with a small part standing on it (a drill's flank, a lid on a box): the plane surrounds
-    the part, but the whole cloud, not the part, matches the twin, so the cloud passes through."""
+def _box_with_part(part_extents, part_centre):
+    """(twin, capture) of a 20 x 15 x 5 cm box with a smaller box standing on its top face, the top toward the
+    camera: the twin is the object itself, so only the whole cloud is it."""
     import trimesh
 
     from twinframe.core.artifacts import Mesh, TwinFeature
 
     body = trimesh.creation.box(extents=(0.20, 0.15, 0.05))
-    bump = trimesh.creation.box(extents=(0.03, 0.03, 0.012))
-    bump.apply_translation((0.02, 0.01, 0.031))
-    mesh = trimesh.util.concatenate([body, bump])
+    part = trimesh.creation.box(extents=part_extents)
+    part.apply_translation(part_centre)
+    mesh = trimesh.util.concatenate([body, part])
     twin_mesh = TwinFeature(Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.zeros(len(mesh.vertices), np.int64)),
                             np.asarray(mesh.vertices)[:8], "plane")
     T = np.eye(4)
     T[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]                    # the top face toward the camera
     T[:3, 3] = (0.0, 0.0, 0.45)
-    cloud = simulate_capture(mesh, T, CaptureConfig(resolution_px=(320, 240), outlier_fraction=0.0))
+    return twin_mesh, simulate_capture(mesh, T, CaptureConfig(resolution_px=(320, 240), outlier_fraction=0.0))
+
+
+def test_a_face_of_the_object_with_a_bump_on_it_is_not_a_table():
+    """A broad flat face with a small part standing on it (a drill's flank, a lid on a box): the plane surrounds
+    the part, but the whole cloud, not the part, matches the twin, so the cloud passes through."""
+    twin_mesh, cloud = _box_with_part((0.03, 0.03, 0.012), (0.02, 0.01, 0.031))
     out, iso = isolate(cloud, twin_mesh, NO_CAMERA, Pick(), CFG)
     assert out is cloud and iso.summary["passthrough"] and "face of the object" in iso.summary["reason"]
 
@@ -177,20 +183,7 @@ def test_a_face_of_the_object_with_a_bump_on_it_is_not_a_table():
 def test_a_part_on_a_face_of_the_object_is_not_chosen_though_the_twin_fits_it_scaled_down():
     """A real length range wide enough for the part standing on the object's flat face (a drill alone, cut at its
     flank): the twin fits the part scaled down, but the whole cloud about as well, so the cloud passes through."""
-    import trimesh
-
-    from twinframe.core.artifacts import Mesh, TwinFeature
-
-    body = trimesh.creation.box(extents=(0.20, 0.15, 0.05))
-    part = trimesh.creation.box(extents=(0.05, 0.04, 0.02))
-    part.apply_translation((0.02, 0.01, 0.035))
-    mesh = trimesh.util.concatenate([body, part])
-    twin_mesh = TwinFeature(Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), np.zeros(len(mesh.vertices), np.int64)),
-                            np.asarray(mesh.vertices)[:8], "plane")
-    T = np.eye(4)
-    T[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
-    T[:3, 3] = (0.0, 0.0, 0.45)
-    cloud = simulate_capture(mesh, T, CaptureConfig(resolution_px=(320, 240), outlier_fraction=0.0))
+    twin_mesh, cloud = _box_with_part((0.05, 0.04, 0.02), (0.02, 0.01, 0.035))
     out, iso = isolate(cloud, twin_mesh, NO_CAMERA, Pick(), CFG, None, (0.01, 1.0))
     assert out is cloud and iso.summary["passthrough"] and "face of the object" in iso.summary["reason"]
 
