@@ -16,7 +16,7 @@ from prefect.futures import as_completed
 
 from twinframe.flows.engine import prefect_artifacts
 from twinframe.flows.engine.parallel import Plan, worker_died
-from twinframe.flows.engine.runner import Run
+from twinframe.flows.engine.runner import Run, StageReport
 
 
 def run_flow(run: Run, name: str) -> None:
@@ -32,20 +32,33 @@ def run_flow(run: Run, name: str) -> None:
             # database write per task, which on the local SQLite server collides with the task-run recorder
             # and comes back as "database is locked" (HTTP 503, retried after 2-4 s).
             with TagsContext(current_tags=set()):
+                hits: list[StageReport] = []
                 for stage in run.selected():
                     if run.stored(stage):
                         # A cache hit is a lookup of a few milliseconds; as a task run of its own it cost the
                         # client and the server more than the lookup (a cached 16-item batch: a quarter of
-                        # its time). It is a line of the flow run's log and a row of its artifact instead.
-                        report = run.execute_stage(stage)
-                        get_run_logger().info("%s: %s, %s", stage.name, report.status, report.reason)
+                        # its time). Hits in a row are one line of the flow run's log (a fully cached run: one line,
+                        # not nine records for Prefect's log handler to format and ship) and rows of its artifact.
+                        hits.append(run.execute_stage(stage))
                     else:
+                        _log_hits(hits)
                         stage_task.with_options(name=stage.name, task_run_name=stage.name)(stage)
+                _log_hits(hits)
         finally:
             prefect_artifacts.publish_run(run)
 
     with tags(*prefect_artifacts.run_tags(run)):
         feature_flow(run.config_id, list(run.overrides))
+
+
+def _log_hits(hits: list[StageReport]) -> None:
+    """One log line for stages found in the store one after another, grouped by why; empties `hits`."""
+    by_reason: dict[str, list[str]] = {}
+    for report in hits:
+        by_reason.setdefault(f"{report.status}, {report.reason}", []).append(report.name)
+    for why, names in by_reason.items():
+        get_run_logger().info("%s: %s", ", ".join(names), why)
+    hits.clear()
 
 
 def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Optional[Plan] = None,

@@ -141,3 +141,26 @@ def test_only_the_stages_a_run_computes_become_task_runs(prefect_api, tmp_path, 
     cached = api.execute(api.load(cfg), store=store, to_stage="twin")
     assert called == [] and [r.status for r in cached.run.reports] == ["cached", "cached"]
     store.close()
+
+
+def test_stages_found_in_the_store_one_after_another_are_one_log_line(prefect_api, monkeypatch):
+    """A cached run's log says its hits in one line per reason, not one line per stage."""
+    from twinframe.flows.engine import prefect_flows
+
+    lines: list[str] = []
+
+    class Logger:
+        def info(self, fmt, *args):
+            lines.append(fmt % args)
+
+    monkeypatch.setattr(prefect_flows, "get_run_logger", lambda: Logger())
+    same = "inputs, settings and code unchanged"
+    from twinframe.flows.engine.runner import StageReport
+
+    hits = [StageReport("interpret", "cached", reason=same), StageReport("twin", "cached", reason=same),
+            StageReport("detect", "cached", reason="computed meanwhile by another run")]
+    prefect_flows._log_hits(hits)
+    assert lines == [f"interpret, twin: cached, {same}", "detect: cached, computed meanwhile by another run"]
+    assert hits == []
+    prefect_flows._log_hits(hits)
+    assert len(lines) == 2                                   # nothing new to say, nothing logged
