@@ -126,6 +126,10 @@ tasks:
       - scoop the sugar out of the bowl with a spoon
       - use a spoon to get some jam
       - stir a teaspoon of honey into the tea
+      - stir the sauce in the pot
+      - eat the yoghurt with a spoon
+      - a spoonful of sugar in my coffee
+      - measure out a tablespoon of flour
     image_prompt: >-
       Show only a spoon and a bowl. The spoon's bowl dipped into the bowl, its hollow side up, about to
       lift some sugar. The hollow of the spoon should be clearly visible from above. Use a plain white

@@ -90,13 +90,15 @@ synonyms:
   screw: [screw, screws, bolt, fastener]
   screwing: [tighten, screw, loosen, undo, unscrew, fasten, turn the screw]
   knife: [knife, blade]
-  bread: [bread, loaf, cheese, roast, tomato, cake, baguette]
+  bread: [bread, loaf, cheese, roast, tomato, cake, baguette, apple, onion, carrot, potato, cucumber, melon, steak,
+         ham, sausage, vegetable, fruit]   # what a knife cuts in a kitchen
   cutting: [cut, slice, chop, carve, dice, trim]
   spatula: [spatula, turner, fish slice]
   pancake: [pancake, burger, omelette, egg, fried egg, patty, crepe]
   flipping: [flip, turn over, lift, scoop, scoop up, toss]
-  salt_shaker: [salt shaker, shaker, salt, pepper, pepper pot, salt cellar]
-  plate: [plate, food, dish, soup, meal, salad, fries]
+  salt_shaker: [salt shaker, shaker, pepper shaker, pepper pot, salt cellar]   # salt itself is what it holds
+  plate: [plate, dish, saucer, platter]
+  meal: [food, soup, meal, salad, fries, dinner, lunch, breakfast]   # what lies on a plate, not the plate itself
   dispensing: [sprinkle, season, dispense, shake, salt, add salt, add pepper]
   power_drill: [drill, power drill, cordless drill]
   wood_board: [board, plank, wood, wall, timber]

@@ -36,6 +36,9 @@ def backend():
     ("flip the burger", "spatula_flip"),
     ("season my salad", "salt_dispense"),
     ("bore a hole in the beam", "drill_hole"),
+    ("measure a spoonful of salt", "spoon_scoop"),       # salt is what a shaker holds, not the shaker
+    ("set the pizza slice on the dish", "plate_serve"),  # "dish out" is not every "dish"
+    ("cut the apple in half", "knife_cut"),              # food is cut with a knife, string with scissors
 ])
 def test_paraphrases_map_to_the_right_task(backend, request_text, task_id):
     spec = interpret(request_text, InterpretConfig(), backend)
@@ -123,3 +126,21 @@ tasks:
     (tmp_path / "more.yaml").write_text("tool_sizes:\n  whisk: {length_m: [0.1, 0.35], source: other shops}\n")
     with pytest.raises(ConfigError, match="given twice"):
         KnowledgeBase.load(tmp_path)
+
+
+def test_a_verb_of_another_task_does_not_lose_to_the_food_it_names(backend):
+    """"stir the soup": soup lies on plates, but nothing is served; the plate's frame would be the wrong tool's."""
+    try:
+        spec = interpret("stir the soup", InterpretConfig(), backend)
+    except PipelineError as e:                        # refused as ambiguous is fine; the plate is not
+        assert "spoon_scoop" in str(e)
+    else:
+        assert spec.task_id == "spoon_scoop"
+
+
+def test_a_phrase_that_loses_a_stopword_keeps_off_the_word_left():
+    from twinframe.tasks.models.offline.knowledge import _build_concept_map
+
+    m = _build_concept_map({"plate": ["plate", "dish"], "serving": ["serve", "dish up"], "taking": ["get some"]})
+    assert m["dish"] == ["C_plate"]                   # "dish up" is not "dish"
+    assert m["get"] == ["C_taking"]                   # ... but a word of no concept of its own keeps the phrase's

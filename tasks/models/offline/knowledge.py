@@ -34,6 +34,7 @@ _STOPWORDS = frozenset(
     "please can could would you me i it its is are be and or then now just up out over".split())
 _SUFFIXES = ("ing", "ed", "es", "s")
 _NAMED_TOOL_BONUS = 0.1
+_NAMED_ACTION_BONUS = 0.1
 _INSTRUMENT = re.compile(r"\b(?:with|using|use)\s+((?:[a-z]+\s*){1,4})")   # the words after "with ..."
 
 
@@ -205,6 +206,8 @@ class KnowledgeBase:
         # ("pour water into the cup") goes ahead of one whose examples merely read alike ("... my mug")
         named = {c for _, toks in self.phrases(request) for c in toks}
         sims = sims + np.array([_NAMED_TOOL_BONUS if "C_" + task.tool in named else 0.0 for task, _, _ in self._docs])
+        # ... and the verb says what is done: "stir the soup" is the spoon's scooping, though soup lies on plates
+        sims = sims + np.array([_NAMED_ACTION_BONUS if "C_" + task.action in named else 0.0 for task, _, _ in self._docs])
         best: dict[str, Match] = {}
         for (task, phrase, _), s in zip(self._docs, sims):
             if task.id not in best or s > best[task.id].score:
@@ -297,13 +300,27 @@ def _stem(word: str) -> str:
 
 
 def _build_concept_map(synonyms: dict[str, list[str]]) -> dict[str, list[str]]:
-    """word or two-word phrase (stemmed) -> the concepts it stands for (a word may serve several)."""
+    """word or two-word phrase (stemmed) -> the concepts it stands for (a word may serve several).
+
+    A phrase that loses a stopword ("dish out", "plate up") would key on its other word alone and give every
+    "dish" the concepts of serving; it counts only where that word is no synonym of its own."""
     out: dict[str, list[str]] = {}
+    collapsed: list[tuple[str, str]] = []
     for concept, words in synonyms.items():
         token = "C_" + concept
         for w in [concept.replace("_", " "), *words]:
-            key = " ".join(_content_words(w))
-            if key and token not in out.setdefault(key, []):
+            content = _content_words(w)
+            key = " ".join(content)
+            if not key:
+                continue
+            if len(content) < len(_normalise(w).split()):
+                collapsed.append((key, token))
+            elif token not in out.setdefault(key, []):
+                out[key].append(token)
+    for key, token in collapsed:
+        if key not in out or token in out[key]:
+            out.setdefault(key, [])
+            if token not in out[key]:
                 out[key].append(token)
     return out
 
