@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from twinframe.core.geometry import frame_from_axes
+
 
 @dataclass(frozen=True)
 class Axis:
@@ -95,24 +97,10 @@ def end_face(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, face
     it. When the twin is a surface of revolution (axis pinned), the face found (normal face_z) is tilted more
     than min_tilt_deg from that axis, and the labelled points (K, 3) lie in the last end_share of the twin's
     span along the axis, the face is the twin's surface at that end facing out along the axis."""
-    axis = revolution_axis(points, normals, scale_floor_m)
-    if axis is None or not axis.pinned() or len(labelled) < 10:
+    end = _labelled_end(points, normals, labelled, face_z, scale_floor_m, min_tilt_deg, end_share, 10)
+    if end is None:
         return None
-    a = axis.direction
-    if abs(float(face_z @ a)) > np.cos(np.radians(min_tilt_deg)):
-        return None                                  # the face already lies across the axis
-    t = (points - axis.point) @ a
-    lo, hi = float(t.min()), float(t.max())
-    span = hi - lo
-    if span <= 0:
-        return None
-    tl = float(np.median((labelled - axis.point) @ a))
-    if tl <= lo + end_share * span:
-        out, level = -a, lo
-    elif tl >= hi - end_share * span:
-        out, level = a, hi
-    else:
-        return None                                  # labels along the middle of the wall: no end is meant
+    axis, a, t, span, out, level = end
     tol = max(0.001, 0.005 * size_m)
     on = (np.abs(t - level) < 2.0 * tol) & (normals @ out > np.cos(np.radians(cone_deg)))
     if on.sum() < 30:
@@ -132,6 +120,42 @@ def end_face(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, face
     if outer < 0.6 * wall:
         return None
     return on, out
+
+
+def ring_end(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, face_z: np.ndarray,
+             scale_floor_m: float = 0.0005, min_tilt_deg: float = 30.0, end_share: float = 0.25
+             ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The round end of a vessel that labels in a ring just inside it stand for, when end_face finds no face
+    there: (feature2twin (4, 4) across the axis at that end, z out of it; the labelled points (K, 3) of the
+    ring), or None.
+
+    A mug's opening lifted from a view into it labels the band of wall inside its rim; the face with most
+    labels is then a sliver of that wall, tilted from the axis, and the rim's top is too thin for the twin's
+    sample to hold a face there. But labels that go all round the axis at one end of it, as wide as the
+    vessel there, are that end. Conditions as end_face: the axis pinned, the face found tilted more than
+    min_tilt_deg from it, the labels' middle in the last end_share of the span."""
+    end = _labelled_end(points, normals, labelled, face_z, scale_floor_m, min_tilt_deg, end_share, 30)
+    if end is None:
+        return None
+    axis, a, t, span, out, level = end
+    rel = labelled - axis.point
+    t_l = rel @ a
+    at_end = np.abs(t_l - level) < end_share * span
+    across = rel[at_end] - np.outer(t_l[at_end], a)
+    if at_end.sum() < 30 or not _round_about(across, a):
+        return None
+    radius = np.linalg.norm(across, axis=1)
+    outer = float(np.percentile(radius, 95))
+    if outer <= 0 or float(np.linalg.norm(across.mean(0))) > 0.5 * outer:
+        return None                                  # off the axis: not the vessel's own end (one view's labels
+                                                     # lean to the far side of the rim it looks into)
+    band = np.abs(t - level) < end_share * span
+    rel_b = points[band] - axis.point
+    wall = float(np.percentile(np.linalg.norm(rel_b - np.outer(rel_b @ a, a), axis=1), 95))
+    if outer < 0.6 * wall:
+        return None                                  # a ring well inside the end (a spout's bore), not the end
+    # x toward the wall side the labels favoured, across the axis
+    return frame_from_axes(axis.point + a * float(level), out, face_z, z_is_unit=True), labelled[at_end]
 
 
 def lip_point(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, size_m: float,
@@ -185,6 +209,30 @@ def lip_point(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, siz
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = up, np.cross(d, up), d, origin
     return T
+
+
+def _labelled_end(points, normals, labelled, face_z, scale_floor_m, min_tilt_deg, end_share, min_labels):
+    """(axis, its direction a, every point's position t along a, the span of t, the end's outward direction, its
+    level on t) of the end of a round twin (points (N, 3), normals (N, 3)) that labels (K, 3) lie at, when the
+    axis is pinned, the face found (normal face_z) lies more than min_tilt_deg off it and the labels' middle
+    lies in the last end_share of the span; else None (labels along the middle of the wall: no end is meant)."""
+    axis = revolution_axis(points, normals, scale_floor_m)
+    if axis is None or not axis.pinned() or len(labelled) < min_labels:
+        return None
+    a = axis.direction
+    if abs(float(face_z @ a)) > np.cos(np.radians(min_tilt_deg)):
+        return None                                  # the face already lies across the axis
+    t = (points - axis.point) @ a
+    lo, hi = float(t.min()), float(t.max())
+    span = hi - lo
+    if span <= 0:
+        return None
+    tl = float(np.median((labelled - axis.point) @ a))
+    if tl <= lo + end_share * span:
+        return axis, a, t, span, -a, lo
+    if tl >= hi - end_share * span:
+        return axis, a, t, span, a, hi
+    return None
 
 
 def _round_about(across: np.ndarray, a: np.ndarray, n_sectors: int = 36) -> bool:

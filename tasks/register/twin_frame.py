@@ -15,7 +15,7 @@ from twinframe.core.artifacts import TwinFeature
 from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.core.lazy import lazy_import
-from twinframe.tasks.frame_axis import end_face, lip_point
+from twinframe.tasks.frame_axis import end_face, lip_point, ring_end
 from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 
 spatial = lazy_import("scipy.spatial")
@@ -73,6 +73,12 @@ def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tup
         if end is not None:                     # a round vessel's bottom or opening lies across its axis
             on, axis_out = end
             out = _plane(S[on], S_n[on], S, S_n, axis_out, spacing, size, (v, f, area, face_n))
+        else:
+            ring = ring_end(S, S_n, L, out[0][:3, 2])
+            if ring is not None:                # labels round the inside of a rim: the opening across the axis
+                T, band = ring
+                out = (T, 2.0 * float(np.percentile(np.linalg.norm(np.cross(band - T[:3, 3], T[:3, 2]), axis=1), 95)),
+                       band)
         return out
     if twin.feature_type == "edge":
         return _edge(L, S, o, centre, spacing, size)
