@@ -23,7 +23,8 @@ from pathlib import Path
 from twinframe.core.errors import ConfigError, PipelineError
 
 _QUIET = {
-    "PREFECT_SERVER_ANALYTICS_ENABLED": "false",          # nothing leaves the machine
+    "PREFECT_SERVER_ANALYTICS_ENABLED": "false",          # nothing leaves the machine: not from the server,
+    "DO_NOT_TRACK": "1",                                  # nor from the SDK (its import-time telemetry asks this)
     "PREFECT_SERVER_UI_SHOW_PROMOTIONAL_CONTENT": "false",
     "PREFECT_CLI_PROMPT": "false",
     "PREFECT_RESULTS_PERSIST_BY_DEFAULT": "false",         # the artifact store caches, not Prefect

@@ -177,7 +177,19 @@ def test_the_local_server_records_task_runs_in_batches_unless_told_otherwise(mon
     assert env["PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE"] == "500"
     assert env["PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL"] == "1"    # the user's value wins
     assert env["PREFECT_HOME"] == str(tmp_path) and "PREFECT_API_URL" not in env
-    assert env["PREFECT_SERVER_ANALYTICS_ENABLED"] == "false"
+    assert env["PREFECT_SERVER_ANALYTICS_ENABLED"] == "false" and env["DO_NOT_TRACK"] == "1"
+
+
+def test_nothing_leaves_the_machine_from_prefects_sdk_either(monkeypatch):
+    """Prefect's SDK sends usage events from an interactive terminal at import unless DO_NOT_TRACK is set."""
+    monkeypatch.setenv("PREFECT_API_URL", "http://example.invalid/api")
+    monkeypatch.delenv("DO_NOT_TRACK", raising=False)
+    prefect_env.configure()
+    assert os.environ["DO_NOT_TRACK"] == "1"
+    probe = subprocess.run([sys.executable, "-c", "from prefect._internal.analytics.enabled import "
+                            "is_telemetry_enabled; print(is_telemetry_enabled())"],
+                           capture_output=True, text=True, env={**os.environ, "CI": ""}, timeout=120)
+    assert probe.stdout.strip() == "False", probe.stderr
 
 
 def test_a_stale_pid_file_naming_another_process_stops_nothing(monkeypatch, tmp_path):
