@@ -12,6 +12,7 @@ names. A cloud without a support plane (an isolated object) passes through uncha
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, Optional
 
@@ -47,6 +48,8 @@ class IsolateConfig(BaseModel):
     clear_fit: float = Field(0.5, ge=0.0, le=1.0)     # ... the twin itself fits it this well (before the priors) ...
     clear_ratio: float = Field(0.5, gt=0.0, le=1.0)   # ... and the runner-up scores below this share of it
     n_registered: int = Field(6, ge=0)               # candidates checked by a quick registration of the twin
+    tie_views: int = Field(32, ge=0)                 # a tie under the quick fit is refitted searching this many views ...
+    tie_rolls: int = Field(10, ge=1)                 # ... at this many rolls each (0 views: ties are refused at once)
     shape_weight: float = Field(0.1, ge=0.0)         # exponent of the footprint-and-height match in the score
     scale_free: float = Field(1.1, ge=1.0)           # registration scales within this factor of 1 cost nothing ...
     scale_sigma: float = Field(0.8, gt=0.0)          # ... beyond it the size prior falls off with this log-scale width
@@ -343,6 +346,8 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane,
         for i in order[cfg.n_registered:]:
             clusters[i]["score"] = 0.0                  # not registered: no evidence that it is the tool
         _merge_split(clusters, work, labels, fitter, poses, sizing, cfg, plane)
+        if cfg.tie_views > 0:
+            _refit_ties(clusters, work, labels, fitter, sizing, cfg)
     ranked = sorted(range(len(clusters)), key=lambda i: -clusters[i]["score"])
     best = ranked[0]
     top = clusters[best]["score"]
@@ -371,7 +376,7 @@ def _match(clusters, work, labels, twin: TwinFeature, cfg: IsolateConfig, plane,
                             f"below {cfg.ambiguity_ratio:.0%} of the best); {_seen(clusters)}; choose with "
                             f"real_object.pick: {{point: [x, y, z]}} (a point on the tool, cloud coordinates) or "
                             f"{{box: [u0, v0, u1, v1]}} (pixels), or largest | nearest")
-    return best, "shape match to the twin"
+    return best, "shape match to the twin" + (" (a tie broken by a broad refit)" if "refit" in clusters[best] else "")
 
 
 def _clearly_best(clusters: list[dict], ranked: list[int], cfg: IsolateConfig) -> bool:
@@ -438,6 +443,28 @@ def _merge_split(clusters: list[dict], work, labels, fitter: "_QuickFit", poses,
             lead.update(union)
 
 
+def _refit_ties(clusters: list[dict], work, labels, fitter: "_QuickFit", sizing: _Sizing, cfg: IsolateConfig) -> None:
+    """When the runner-up comes within ambiguity_ratio of the best, refit the twin onto every such contender with
+    a broad search (tie_views x tie_rolls starting poses, more of them refined) and score them again on that
+    registration and the size prior alone. The quick fit tries 12 x 4 starting poses, enough to find the tool in
+    most scenes but not always the pose that explains it best: a measuring cup lying on its side, handle and all,
+    beside an upright drill that a handle-less cup twin fits about as well when seen coarsely. The footprint
+    term, a cue to the twin's own proportions, is the one another make breaks first (the cup's handle makes its
+    footprint long where the twin's is round) and has had its say in the quick scores that tied; the broad fit,
+    which sees the shape itself, decides. A tie that it also leaves is refused as before; candidates outside the
+    tie keep their scores (a choice still needs them below ambiguity_ratio of the best). clusters are changed in
+    place."""
+    top = max(c["score"] for c in clusters)
+    tied = [c for c in clusters if "fit_score" in c and c["score"] >= cfg.ambiguity_ratio * top]
+    if top <= 0.0 or len(tied) < 2:
+        return
+    broad = fitter.broadened((cfg.tie_views, cfg.tie_rolls, 6, 3))
+    for c in tied:
+        _score(c, broad.fit(work[labels == c["id"]]), sizing, cfg)
+        c["quick_score"], c["score"] = c["score"], float(c["fit_score"] * c["size_prior"])
+        c["refit"] = "broad"
+
+
 def _size_prior(scale: float, cfg: IsolateConfig) -> float:
     """1 for a registration scale within a factor scale_free of the twin's size, falling off as a Gaussian of
     width scale_sigma in log scale beyond it."""
@@ -460,16 +487,26 @@ class _WholeObject(Exception):
 
 
 class _QuickFit:
-    """A quick, coarse registration of the twin onto one cluster; the twin is sampled once for all clusters."""
+    """A quick, coarse registration of the twin onto one cluster; the twin is sampled once for all clusters.
+    search: (viewing directions, rolls each, hypotheses refined coarsely, finalists refined finely)."""
 
-    def __init__(self, twin: TwinFeature, cfg: IsolateConfig):
+    def __init__(self, twin: TwinFeature, cfg: IsolateConfig, search: tuple[int, int, int, int] = (12, 4, 2, 1)):
         from twinframe.tasks.register.stage import RegisterConfig
         from twinframe.tasks.register.twin import sample_twin
 
         self.vox = max(cfg.voxel_size_m, 0.005)
-        self.cfg = RegisterConfig(voxel_size_m=self.vox, n_views=12, n_rolls=4, n_candidates=2, n_finalists=1,
-                                  local_refine=False, min_points=50, seed=cfg.seed)
+        views, rolls, candidates, finalists = search
+        self.cfg = RegisterConfig(voxel_size_m=self.vox, n_views=views, n_rolls=rolls, n_candidates=candidates,
+                                  n_finalists=finalists, local_refine=False, min_points=50, seed=cfg.seed)
         self.tw = sample_twin(twin, self.vox, cfg.seed, max_points=3000)
+
+    def broadened(self, search: tuple[int, int, int, int]) -> "_QuickFit":
+        """The same fit on the same twin sample with another search breadth (see __init__)."""
+        views, rolls, candidates, finalists = search
+        out = copy.copy(self)
+        out.cfg = self.cfg.model_copy(update={"n_views": views, "n_rolls": rolls, "n_candidates": candidates,
+                                              "n_finalists": finalists})
+        return out
 
     def fit(self, points: np.ndarray) -> tuple[float, float]:
         """(fitness x coverage in [0, 1], the scale of the twin's fitted similarity); (0, 1) when it fails."""

@@ -297,3 +297,65 @@ def _scaled(feature2object: np.ndarray, s: float) -> np.ndarray:
     T = np.array(feature2object, np.float64)
     T[:3, 3] *= s
     return T
+
+
+class _FakeFit:
+    """A stand-in for the twin's quick registration: (fit, scale) per cluster, told apart by the first coordinate
+    of the cluster's points; broadened() gives the broad search's answers."""
+
+    def __init__(self, fits: dict[int, float], broad: dict[int, float] | None = None):
+        self.fits, self.broad, self.calls, self.child = fits, broad, [], None
+
+    def broadened(self, search):
+        assert search[0] > 12 and search[1] > 4                       # a broader search than the quick one
+        self.child = _FakeFit(self.broad, None)
+        return self.child
+
+    def fit(self, points):
+        k = int(round(points[0, 0]))
+        self.calls.append(k)
+        return self.fits[k], 1.0
+
+
+def _candidates():
+    """Clusters as _match leaves them: a measuring cup on its side (the twin fits it best, but its handle spoils the
+    footprint match) tied with an upright drill, and a screwdriver far behind."""
+    from twinframe.tasks.isolate import _score, _Sizing
+
+    out = []
+    for k, fit, shape in ((1, 0.46, 0.79), (2, 0.53, 0.07), (3, 0.10, 0.0)):
+        c = {"id": k, "footprint_m": (0.12, 0.08), "height_m": 0.1, "shape_score": shape}
+        _score(c, (fit, 1.0), _Sizing(0.1, (0.05, 0.22)), CFG)
+        out.append(c)
+    work = np.repeat(np.array([[1.0, 0, 0], [2.0, 0, 0], [3.0, 0, 0]]), 5, axis=0)
+    return out, work, np.repeat([1, 2, 3], 5)
+
+
+def test_a_tie_under_the_quick_fit_is_decided_by_a_broad_refit():
+    """Two candidates within ambiguity_ratio under the quick fit are registered again with a broad search and
+    scored on that fit and the size prior: the one the twin explains clearly better wins; one outside the tie is not
+    refitted; a tie that the broad fit leaves stays a tie (and is refused)."""
+    from twinframe.tasks.isolate import _refit_ties, _Sizing
+
+    sizing = _Sizing(0.1, (0.05, 0.22))
+    clusters, work, labels = _candidates()
+    assert clusters[1]["score"] >= CFG.ambiguity_ratio * clusters[0]["score"]        # tied as the quick fit saw it
+    fitter = _FakeFit({}, {1: 0.40, 2: 0.56, 3: 0.9})
+    _refit_ties(clusters, work, labels, fitter, sizing, CFG)
+    drill, cup, screwdriver = clusters
+    assert sorted(fitter.child.calls) == [1, 2] and screwdriver["score"] < 0.1         # only the tied ones refitted
+    assert drill["score"] < CFG.ambiguity_ratio * cup["score"] and cup["refit"] == "broad"
+
+    clusters, work, labels = _candidates()
+    _refit_ties(clusters, work, labels, _FakeFit({}, {1: 0.50, 2: 0.53, 3: 0.1}), sizing, CFG)
+    assert clusters[0]["score"] >= CFG.ambiguity_ratio * clusters[1]["score"]        # still a tie
+
+
+def test_no_broad_refit_without_a_tie():
+    from twinframe.tasks.isolate import _refit_ties, _Sizing
+
+    clusters, work, labels = _candidates()
+    clusters[0]["score"] = 0.1                                                       # the drill far behind
+    before = [dict(c) for c in clusters]
+    _refit_ties(clusters, work, labels, _FakeFit({}, None), _Sizing(0.1, (0.05, 0.22)), CFG)
+    assert clusters == before
