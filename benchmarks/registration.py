@@ -7,7 +7,9 @@ posed at random in front of a simulated depth camera (640x480, 60 deg, 1 mm dept
 fitted frame compared with the ground truth. Success: position error <= max(5 mm, 10 % of the
 feature's size) and z-axis error <= 10 deg. Methods side by side: plain point-to-plane ICP, Open3D
 FPFH + RANSAC + ICP, the paper's method as written, and the project's default. Views drawn anywhere
-(the feature may be hidden) are reported apart, and register + frame is timed on 50k-point captures.
+(the feature may be hidden) are reported apart, and register + frame is timed on 50k-point captures (each
+category's view simulated at the resolution that gives about 50 000 points), in wall-clock seconds and in CPU
+seconds of the process (the figure to compare on a shared machine).
 
     python benchmarks/registration.py            # 30 variants per feature, about 12 minutes on 2 cores
     python benchmarks/registration.py --quick    # 8 variants per feature
@@ -77,9 +79,9 @@ def main(argv: list[str] | None = None) -> int:
             if not r["ok"]:
                 print(f"  failed: {case} pos {r['pos'] * 1000:.1f} mm, axis {r['ang']:.1f} deg {r['error']}")
     hidden_summary = _hidden_table(rows.get(("any", "default"), []))
-    seconds_50k, points_50k = _time_50k() if "default" in methods else (float("nan"), 0)
+    seconds_50k, cpu_50k, points_50k = _time_50k() if "default" in methods else (float("nan"), float("nan"), 0)
     print(f"\nregister + frame on {points_50k:.0f}-point captures (median over categories, one process): "
-          f"{seconds_50k:.2f} s; sweep took {sweep_s / 60:.1f} min on {args.workers} workers")
+          f"{seconds_50k:.2f} s, {cpu_50k:.2f} CPU s; sweep took {sweep_s / 60:.1f} min on {args.workers} workers")
     summary = {m: _summary([r for _, r in rows.get(("seen", m), [])]) for m in methods}
     d = summary.get("default", _summary([]))
     print(_goal_lines(rows, d, summary.get("icp"), seconds_50k))
@@ -97,10 +99,14 @@ def main(argv: list[str] | None = None) -> int:
     full = ""
     if args.full_resolution:
         f = _time_full_resolution()
-        full = (f" seconds_2m={f['seconds']:.3f} success_2m={f['success']:.4f} success_2m_base={f['success_base']:.4f} "
-                f"position_median_2m_m={f['pos_med']:.5f}")
+        full = (f" seconds_2m={f['seconds']:.3f} cpu_2m={f['cpu']:.3f} success_2m={f['success']:.4f} "
+                f"success_2m_base={f['success_base']:.4f} position_median_2m_m={f['pos_med']:.5f} "
+                f"seconds_2m_kept_50k={f['seconds_50k']:.3f} cpu_2m_kept_50k={f['cpu_50k']:.3f} "
+                f"success_2m_kept_50k={f['success_50k']:.4f} seconds_2m_base={f['seconds_base']:.3f} "
+                f"points_2m_base={f['points_base']:.0f}")
     print(f"RESULT registration success={d['success']:.4f} position_median_m={d['pos_med']:.5f} "
-          f"angle_median_deg={d['ang_med']:.3f} icp_success={icp:.4f} seconds_50k={seconds_50k:.3f}{full}")
+          f"angle_median_deg={d['ang_med']:.3f} icp_success={icp:.4f} seconds_50k={seconds_50k:.3f} "
+          f"cpu_50k={cpu_50k:.3f} points_50k={points_50k:.0f}{full}")
     return 0
 
 
@@ -255,39 +261,50 @@ def _goal_lines(rows, d, icp, seconds_50k) -> str:
     return "\n".join(lines)
 
 
-def _time_50k(target: int = 50000, repeats: int = 3) -> tuple[float, float]:
-    from twinframe.tasks.frame import FrameConfig, fit_frame
-    from twinframe.tasks.register.stage import RegisterConfig, register
-
-    per_cat, sizes = [], []
+def _time_50k(target: int = 50000, repeats: int = 3) -> tuple[float, float, float]:
+    """register + frame (with the registration's byte round trip, as between two stages) on each category's
+    view simulated at the resolution that gives about `target` points: median over categories of the best
+    of `repeats` wall-clock and CPU seconds, and the median point count."""
+    per_cat, per_cat_cpu, sizes = [], [], []
     for cat, keys in FEATURES.items():
         twin, cloud, *_ = make_case("procedural", cat, keys[0], 900, "seen")
         k = np.sqrt(target / max(len(cloud.points), 1))
         twin, cloud, G, tol, ftype, _ = make_case("procedural", cat, keys[0], 900, "seen",
                                                  (int(round(640 * k)), int(round(480 * k))))
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            fit_frame(register(twin, cloud, RegisterConfig()), ftype, FrameConfig())
-            times.append(time.perf_counter() - t)
-        per_cat.append(float(np.median(times)))
+        times = [_timed(twin, cloud, ftype)[:2] for _ in range(repeats)]
+        per_cat.append(min(t[0] for t in times))
+        per_cat_cpu.append(min(t[1] for t in times))
         sizes.append(len(cloud.points))
-        print(f"  50k timing {cat:12s} {len(cloud.points):6d} points: {per_cat[-1]:.2f} s")
-    return float(np.median(per_cat)), float(np.median(sizes))
+        print(f"  50k timing {cat:12s} {len(cloud.points):6d} points: {per_cat[-1]:.2f} s, {per_cat_cpu[-1]:.2f} CPU s")
+    return float(np.median(per_cat)), float(np.median(per_cat_cpu)), float(np.median(sizes))
 
 
-def _time_full_resolution(target: int = 2_000_000, seeds=(901,)) -> dict:
+def _timed(twin, cloud, ftype):
+    """Wall-clock and CPU seconds of register + frame with the registration's byte round trip (as between
+    two stages, under the stages' thread budget), and the frame (4, 4)."""
+    from twinframe.flows.engine.numeric import fixed_numeric_threads
+    from twinframe.tasks.frame import FrameConfig, fit_frame
+    from twinframe.tasks.register.stage import RegisterConfig, Registration, register
+
+    with fixed_numeric_threads():
+        t, c = time.perf_counter(), time.process_time()
+        reg = Registration.from_parts(register(twin, cloud, RegisterConfig()).parts())
+        F = fit_frame(reg, ftype, FrameConfig()).matrix()
+        return time.perf_counter() - t, time.process_time() - c, F
+
+
+def _time_full_resolution(target: int = 2_000_000, seeds=(901,), kept: int = 50_000) -> dict:
     """register + frame (with the registration's byte round trip, as between two stages) on captures of
     `target` points: each a normal capture's view sampled again and again at sub-pixel offsets (the
     camera turned by under a pixel, its noise and dropout drawn afresh), as a full-resolution sensor sees
-    it. Reports the median seconds and the success on these captures and on the normal-resolution
-    capture of the same view (accuracy must not change)."""
+    it. Reports the median seconds (wall and CPU) and the success on these captures, on the same clouds
+    kept down to an even share of `kept` points (the 50k goal on the same views), and on the
+    normal-resolution capture of the same view (accuracy must not change)."""
     from twinframe.core.artifacts import PointCloud
-    from twinframe.tasks.frame import FrameConfig, fit_frame
-    from twinframe.tasks.register.stage import RegisterConfig, Registration, register
     from twinframe.tasks.simulate.capture import CaptureConfig, simulate_capture
 
-    secs, ok, ok_base, pos_all = [], [], [], []
+    runs: dict[str, dict[str, list]] = {k: {"wall": [], "cpu": [], "ok": [], "pos": [], "n": []}
+                                        for k in ("base", "2m", "50k")}
     print(f"\nregister + frame on {target / 1e6:.0f}M-point captures")
     for cat, keys in FEATURES.items():
         for seed in seeds:
@@ -303,22 +320,24 @@ def _time_full_resolution(target: int = 2_000_000, seeds=(901,)) -> dict:
                 c = simulate_capture(mesh, J @ o2c, CaptureConfig(resolution_px=(2560, 1920),
                                                                   seed=int(rng.integers(2 ** 31))))
                 parts.append(np.asarray(c.points) @ turn)               # back into the first camera's frame
-            dense = PointCloud(np.concatenate(parts)[:target])
-            for pc, sink in ((cloud, ok_base), (dense, ok)):
-                t = time.perf_counter()
-                reg = Registration.from_parts(register(twin, pc, RegisterConfig()).parts())
-                F = fit_frame(reg, ftype, FrameConfig()).matrix()
-                dt = time.perf_counter() - t
+            dense = np.concatenate(parts)[:target]
+            step = int(np.ceil(target / kept))
+            for key, pc in (("base", cloud), ("2m", PointCloud(dense)), ("50k", PointCloud(dense[::step]))):
+                wall, cpu, F = _timed(twin, pc, ftype)
                 pos = float(np.linalg.norm(F[:3, 3] - G[:3, 3]))
                 ang = float(np.degrees(np.arccos(np.clip(F[:3, 2] @ G[:3, 2], -1.0, 1.0))))
-                sink.append(pos <= tol and ang <= 10.0)
-                if pc is dense:
-                    secs.append(dt)
-                    pos_all.append(pos)
-                print(f"  {cat:12s} {seed} {len(pc.points):8d} points: {dt:5.2f} s, position {pos * 1000:5.1f} mm, "
-                      f"axis {ang:4.1f} deg {'ok' if sink[-1] else 'MISS'}")
-    return {"seconds": float(np.median(secs)), "success": float(np.mean(ok)), "success_base": float(np.mean(ok_base)),
-            "pos_med": float(np.median(pos_all))}
+                r = runs[key]
+                for name, v in (("wall", wall), ("cpu", cpu), ("ok", pos <= tol and ang <= 10.0), ("pos", pos),
+                                ("n", len(pc.points))):
+                    r[name].append(v)
+                print(f"  {cat:12s} {seed} {len(pc.points):8d} points: {wall:5.2f} s, {cpu:5.2f} CPU s, position "
+                      f"{pos * 1000:5.1f} mm, axis {ang:4.1f} deg {'ok' if r['ok'][-1] else 'MISS'}")
+    med = {k: {n: float(np.median(v)) for n, v in r.items()} for k, r in runs.items()}
+    return {"seconds": med["2m"]["wall"], "cpu": med["2m"]["cpu"], "success": float(np.mean(runs["2m"]["ok"])),
+            "success_base": float(np.mean(runs["base"]["ok"])), "pos_med": med["2m"]["pos"],
+            "seconds_50k": med["50k"]["wall"], "cpu_50k": med["50k"]["cpu"],
+            "success_50k": float(np.mean(runs["50k"]["ok"])), "seconds_base": med["base"]["wall"],
+            "points_base": med["base"]["n"]}
 
 
 def _small_rotation(w: np.ndarray) -> np.ndarray:

@@ -69,6 +69,7 @@ def view_hypotheses(twin: Side, scene, cloud: Side, n_views: int, n_rolls: int) 
     q2 = (cloud.points - q_mean) @ np.stack([e1, e2], 1)
     spread_c = float(np.trace(np.cov(q2.T)))
     s_all, R_all, t_all, view_of = [], [], [], []
+    rolls = [_axis_angle(u_c, roll) for roll in np.arange(n_rolls) * 2 * np.pi / n_rolls]   # the same for every view
     for k, v in enumerate(views):
         wk = w[k]
         if wk.sum() <= 0:
@@ -79,8 +80,8 @@ def view_hypotheses(twin: Side, scene, cloud: Side, n_views: int, n_rolls: int) 
         spread_t = float((wk * (p2 ** 2).sum(1)).sum() / wk.sum())
         s = np.sqrt(spread_c / max(spread_t, 1e-12))
         R0 = np.stack([e1, e2, u_c], 1) @ np.stack([f1, f2, v], 1).T
-        for roll in np.arange(n_rolls) * 2 * np.pi / n_rolls:
-            R = _axis_angle(u_c, roll) @ R0
+        for turn in rolls:
+            R = turn @ R0
             s_all.append(s)
             R_all.append(R)
             t_all.append(q_mean - s * R @ m)
@@ -178,7 +179,7 @@ def two_sided_icp(poses: Poses, twin: Side, scene, cloud: Side, sigmas: list[flo
         A = A + 1e-4 * np.einsum("hii->hi", A).mean(1)[:, None, None] * np.eye(7) + 1e-12 * np.eye(7)
         delta = -np.linalg.solve(A, b[..., None])[..., 0]
         ds = np.clip(delta[:, 0], -0.1, 0.1)
-        E = np.array([_rotvec(w) for w in delta[:, 1:4]])
+        E = _rotvecs(delta[:, 1:4])
         R = np.einsum("hij,hjk->hik", E, R)
         t = (1 + ds)[:, None] * np.einsum("hij,hj->hi", E, t - pivot) + pivot + delta[:, 4:7]
         s = s * (1 + ds)
@@ -210,8 +211,8 @@ def camera_visible(poses: Poses, scene, points: np.ndarray, normals: np.ndarray,
     H, N = len(poses.s), len(points)
     cam = -np.einsum("hji,hj->hi", poses.R, poses.t) / poses.s[:, None]                  # sensor in twin frame
     d = points[None] - cam[:, None]                                                       # (H, N, 3)
-    dist = np.linalg.norm(d, axis=-1)
-    facing = (normals[None] * d).sum(-1) < -grazing_cos * dist
+    dist = np.sqrt(_dot3(d, d))
+    facing = _dot3(normals[None], d) < -grazing_cos * dist
     rays = np.concatenate([np.broadcast_to(cam[:, None], d.shape), d / dist[..., None]], -1).reshape(-1, 6)
     hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().reshape(H, N)
     return facing & (hit >= dist - tol_m / poses.s[:, None])
@@ -224,8 +225,8 @@ def camera_weights(poses: Poses, scene, points: np.ndarray, normals: np.ndarray,
     H, N = len(poses.s), len(points)
     cam = -np.einsum("hji,hj->hi", poses.R, poses.t) / poses.s[:, None]
     d = points[None] - cam[:, None]
-    dist = np.linalg.norm(d, axis=-1)
-    cos = -(normals[None] * d).sum(-1) / dist
+    dist = np.sqrt(_dot3(d, d))
+    cos = -_dot3(normals[None], d) / dist
     ramp = np.clip((cos - grazing_cos) / (full_cos - grazing_cos), 0.0, 1.0)
     rays = np.concatenate([np.broadcast_to(cam[:, None], d.shape), d / dist[..., None]], -1).reshape(-1, 6)
     hit = scene.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy().reshape(H, N)
@@ -258,8 +259,11 @@ def fibonacci(n: int) -> np.ndarray:
 def _normal_eqs(X, Q, N, pivot, w, point_weight):
     """Gauss-Newton normal equations (H, 7, 7), (H, 7) of point-to-plane plus a little point-to-point."""
     rel = X - pivot
-    r = ((X - Q) * N).sum(-1)
-    J = np.concatenate([(rel * N).sum(-1, keepdims=True), np.cross(rel, N), N], -1)     # (H, N, 7)
+    r = _dot3(X - Q, N)
+    J = np.empty(rel.shape[:-1] + (7,))                                                  # (H, N, 7)
+    J[..., 0] = _dot3(rel, N)
+    J[..., 1:4] = _cross3(rel, N)
+    J[..., 4:7] = N
     Jw = J * w[..., None]
     A = np.matmul(Jw.transpose(0, 2, 1), J)
     b = (Jw * r[..., None]).sum(1)
@@ -300,6 +304,36 @@ def _gm(d, sigma):
 
 def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     return _rotvec(np.asarray(axis, float) / np.linalg.norm(axis) * angle)
+
+
+def _dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(a * b).sum(-1) over a last axis of 3, the same bits (numpy adds three terms in order), without the
+    slow reduction over a short axis: the normal equations call it on every hypothesis's points."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """np.cross(a, b) of (..., 3) arrays, the same bits, without np.cross's axis juggling."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _rotvecs(W: np.ndarray) -> np.ndarray:
+    """(H, 3, 3) rotations of the rotation vectors W (H, 3): [_rotvec(w) for w in W] in one pass, the same
+    bits (the angle by the same dot product, K K by the same matrix product)."""
+    th = np.sqrt(np.matmul(W[:, None, :], W[:, :, None])[:, 0, 0])
+    small = th < 1e-12
+    k = W / np.where(small, 1.0, th)[:, None]
+    K = np.zeros((len(W), 3, 3))
+    K[:, 0, 1], K[:, 0, 2] = -k[:, 2], k[:, 1]
+    K[:, 1, 0], K[:, 1, 2] = k[:, 2], -k[:, 0]
+    K[:, 2, 0], K[:, 2, 1] = -k[:, 1], k[:, 0]
+    E = np.eye(3) + np.sin(th)[:, None, None] * K + np.matmul((1 - np.cos(th))[:, None, None] * K, K)
+    E[small] = np.eye(3)
+    return E
 
 
 def _rotvec(w: np.ndarray) -> np.ndarray:

@@ -19,7 +19,9 @@ class PreparedCloud:
     """The real cloud after filtering, in the sensor's frame (sensor at the origin).
 
     full (N, 3) the kept input points, full_index (N,) their rows in the input; points (M, 3) and
-    normals (M, 3) the working cloud (one point per voxel, normals facing the sensor), tree over points.
+    normals (M, 3) the working cloud (one point per voxel, normals facing the sensor), tree over points;
+    full_nearest (N,) the row in points nearest each kept point (found while filtering: callers reuse it
+    instead of querying the full cloud again).
     """
 
     full: np.ndarray
@@ -29,6 +31,7 @@ class PreparedCloud:
     tree: spatial.cKDTree
     n_input: int
     n_outliers: int
+    full_nearest: np.ndarray | None = None
 
 
 # A cloud this many times the twin's size is the twin's size in millimetres read as metres: the commonest
@@ -100,7 +103,8 @@ def prepare_cloud(points: np.ndarray, voxel_m: float, min_points: int) -> Prepar
                             "(a capture of an object keeps most of them; noise or scattered clutter keeps none); "
                             "check that the file holds the capture, in metres (else set real_object.units), or "
                             "try a larger voxel_size_m if the capture is sparse")
-    variation = _surface_variation(work)
+    tree = spatial.cKDTree(work)                 # built once: the noise check and the callers query it
+    variation = _surface_variation(work, tree)
     if variation > MAX_NOISE_VARIATION:
         raise PipelineError(f"register: no object was found in the real cloud: its points fill a volume instead "
                             f"of lying on surfaces (median local surface variation {variation:.2f} > "
@@ -110,10 +114,10 @@ def prepare_cloud(points: np.ndarray, voxel_m: float, min_points: int) -> Prepar
     down.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4.0 * voxel_m, max_nn=24))
     down.orient_normals_towards_camera_location(np.zeros(3))
     normals = np.asarray(down.normals).copy()
-    tree = spatial.cKDTree(work)
-    d, _ = tree.query(pts, distance_upper_bound=1.5 * voxel_m, workers=-1)
+    d, j = tree.query(pts, distance_upper_bound=1.5 * voxel_m, workers=-1)
     full_index = np.flatnonzero(np.isfinite(d))
-    return PreparedCloud(pts[full_index], full_index, work, normals, tree, len(pts), len(pts) - len(full_index))
+    return PreparedCloud(pts[full_index], full_index, work, normals, tree, len(pts), len(pts) - len(full_index),
+                         j[full_index])
 
 
 def downsample(points: np.ndarray, normals: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -137,15 +141,17 @@ def _main_clusters(points: np.ndarray, eps_m: float, keep_fraction: float = 0.05
     return big[label]
 
 
-def _surface_variation(points: np.ndarray, k: int = 64, max_queries: int = 5000) -> float:
+def _surface_variation(points: np.ndarray, tree=None, k: int = 64, max_queries: int = 5000) -> float:
     """Median over (at most max_queries evenly spaced) points (N, 3) of lambda_min / sum(lambda) of their
     k-neighbourhood's covariance: near 0 on a surface, 1/3 for points spread evenly through a volume.
-    k is large so that sensor noise of a few millimetres still reads as a (rough) surface."""
+    k is large so that sensor noise of a few millimetres still reads as a (rough) surface. `tree`: a
+    cKDTree over points when the caller has one."""
     k = min(k, len(points))
     if k < 4:
         return 0.0
     queries = points[:: max(1, len(points) // max_queries)]
-    _, idx = spatial.cKDTree(points).query(queries, k=k)
-    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    _, idx = (spatial.cKDTree(points) if tree is None else tree).query(queries, k=k)
+    nb = points[idx]
+    nb = nb - nb.mean(axis=1, keepdims=True)
     ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", nb, nb))
     return float(np.median(ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-30)))

@@ -167,7 +167,8 @@ def register(twin: TwinFeature, cloud: PointCloud, cfg: RegisterConfig) -> Regis
     labels = transfer_labels(tw, T_global, T_local, prepared, feature2twin, extent_twin, cfg.voxel_size_m)
     diag.append({"step": "transfer_labels", "feature_points": int(labels.sum())})
     prior = carry_frame(T_local, feature2twin, twin.feature_type)
-    normals_cloud = prepared.normals[query(prepared.tree, prepared.full)[1]]
+    nearest = prepared.full_nearest if prepared.full_nearest is not None else query(prepared.tree, prepared.full)[1]
+    normals_cloud = prepared.normals[nearest]
     out_pts = prepared.full @ sensor2cloud[:3, :3].T + sensor2cloud[:3, 3]
     out_nrm = normals_cloud @ sensor2cloud[:3, :3].T
     transforms = {"twin2cloud": sensor2cloud @ T_global, "cloud2twin": np.linalg.inv(sensor2cloud @ T_global),
