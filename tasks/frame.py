@@ -311,11 +311,14 @@ def _grow_face(face: np.ndarray, every: np.ndarray, normals: np.ndarray, z: np.n
     on = (np.abs((every - c) @ z) < tol_m) & (np.abs(normals @ z) > np.cos(np.radians(agreement_deg)))
     if len(face) < 3 or not on.any():
         return None
-    pool = np.unique(np.concatenate([face, every[on]]), axis=0)
-    if len(pool) <= len(np.unique(face, axis=0)):
+    pool, row = _unique_rows(np.concatenate([face, every[on]]))
+    face_rows = np.unique(row[: len(face)])
+    if len(pool) <= len(face_rows):
         return None
-    pool = pool[:: int(np.ceil(len(pool) / cap))]
-    is_face = np.isfinite(cKDTree(face).query(pool, distance_upper_bound=1e-9)[0])
+    is_face = np.zeros(len(pool), bool)
+    is_face[face_rows] = True
+    step = int(np.ceil(len(pool) / cap))
+    pool, is_face = pool[::step], is_face[::step]
     tree = cKDTree(pool)
     spacing = float(np.median(tree.query(pool[:: max(1, len(pool) // 500)], k=2)[0][:, 1]))
     radius = float(np.clip(3.0 * spacing, 0.002, 0.008))
@@ -325,6 +328,18 @@ def _grow_face(face: np.ndarray, every: np.ndarray, normals: np.ndarray, z: np.n
     _, label = connected_components(graph, directed=False)
     linked = np.isin(label, np.unique(label[is_face]))
     return pool[linked]
+
+
+def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """np.unique(a, axis=0) of (N, 3) points (the distinct rows in lexicographic order) and, for each row of a,
+    its row in that result; a sort by three keys, several times faster than unique's sort of row records."""
+    order = np.lexsort((a[:, 2], a[:, 1], a[:, 0]))
+    s = a[order]
+    new = np.ones(len(a), bool)
+    new[1:] = (s[1:] != s[:-1]).any(axis=1)
+    row = np.empty(len(a), np.int64)
+    row[order] = np.cumsum(new) - 1
+    return s[new], row
 
 
 def _wide_part(u: np.ndarray, v: np.ndarray, fraction: float) -> np.ndarray:

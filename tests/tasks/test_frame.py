@@ -381,3 +381,16 @@ def test_a_tip_is_pinned_by_a_real_round_part_behind_it_and_not_by_a_flat_one():
         assert tip_pinned(reg, "vertex", FrameConfig()) is pinned
         assert tip_pinned(reg, "vertex", FrameConfig(tip_axis_refit=False)) is False
         assert tip_pinned(reg, "plane", FrameConfig()) is False
+
+
+def test_the_face_pool_is_unique_rows_in_numpys_order():
+    """_grow_face's pool of face points is np.unique(axis=0) computed by a faster sort: the same rows in the
+    same order, and each input row's place in it."""
+    from twinframe.tasks.frame import _unique_rows
+
+    rng = np.random.default_rng(5)
+    a = np.round(rng.normal(size=(2000, 3)), 1)          # coarse values: many repeated rows and equal keys
+    a = np.concatenate([a, a[:300]])
+    pool, row = _unique_rows(a)
+    assert np.array_equal(pool, np.unique(a, axis=0))
+    assert np.array_equal(pool[row], a)

@@ -275,3 +275,17 @@ def test_the_tip_cue_prefers_the_pose_whose_tip_ends_the_real_material_on_its_ax
     assert support[0] == pytest.approx(1.0)           # at the collet: the material ends at the tip
     assert support[1] < 0.05                          # turned end for end: the tip in the air behind the housing
     assert support[2] < 0.2                           # 10 cm back: the tip inside the housing, material ahead
+
+
+def test_the_vectorised_geometry_gives_the_same_bits_as_the_plain_forms():
+    """The hypotheses' rotations, dot and cross products are computed in one pass for speed; a frame must not
+    move by a bit for it (the artifacts are content-addressed)."""
+    from twinframe.tasks.register.align import _cross3, _dot3, _rotvec, _rotvecs
+
+    rng = np.random.default_rng(3)
+    W = rng.normal(0.0, 0.05, (500, 3)) * rng.random((500, 1))
+    W[:3] = 0.0
+    assert np.array_equal(_rotvecs(W), np.array([_rotvec(w) for w in W]))
+    a, b = rng.normal(size=(2, 40, 30, 3))
+    assert np.array_equal(_dot3(a, b), (a * b).sum(-1))
+    assert np.array_equal(_cross3(a, b), np.cross(a, b))
