@@ -149,9 +149,15 @@ def _surface_variation(points: np.ndarray, tree=None, k: int = 64, max_queries: 
     k = min(k, len(points))
     if k < 4:
         return 0.0
-    queries = points[:: max(1, len(points) // max_queries)]
-    _, idx = (spatial.cKDTree(points) if tree is None else tree).query(queries, k=k, workers=-1)
-    nb = points[idx]
-    nb = nb - nb.mean(axis=1, keepdims=True)
-    ev = np.linalg.eigvalsh(np.matmul(nb.transpose(0, 2, 1), nb))     # a matrix product: einsum is 4x slower
+    step = max(1, len(points) // max_queries)
+    if step == 1:           # every point is a query: Open3D's covariances of the k nearest, twice as fast
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+        pcd.estimate_covariances(o3d.geometry.KDTreeSearchParamKNN(k))
+        cov = np.asarray(pcd.covariances)
+    else:
+        _, idx = (spatial.cKDTree(points) if tree is None else tree).query(points[::step], k=k, workers=-1)
+        nb = points[idx]
+        nb = nb - nb.mean(axis=1, keepdims=True)
+        cov = np.matmul(nb.transpose(0, 2, 1), nb)      # a matrix product: einsum is 4x slower
+    ev = np.linalg.eigvalsh(cov)
     return float(np.median(ev[:, 0] / np.maximum(ev.sum(axis=1), 1e-30)))
