@@ -15,7 +15,7 @@ from twinframe.core.artifacts import FeatureFrame, TwinFeature
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.tasks.frame_axis import revolution_axis
-from twinframe.tasks.frame_rim import refit_hollow, refit_rim
+from twinframe.tasks.frame_rim import grow_hollow, refit_hollow, refit_rim
 
 FEATURE_TYPES = ("plane", "edge", "vertex")
 
@@ -45,6 +45,9 @@ class FrameConfig(BaseModel):
     tip_axis_min_radius_m: float = Field(0.006, gt=0.0)   # ... a thinner part (a shaft) has normals too noisy to tell
     handle_cue: bool = True                               # edge: the spine is the blade's side in line with the handle
     rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
+    scoop_growth: bool = True                             # plane: a hollow's labels grow along the tool to its neck
+    neck_fraction: float = Field(0.5, gt=0.0, le=1.0)     # ... where its section narrows below this share of its
+    # widest (tasks/frame_rim.py grow_hollow; on the real-dev spoons any share from 0.4 to 0.7 frames them right)
     unseen_opening: float = Field(0.3, ge=0.0, le=1.0)   # plane: an opening seen from behind its plane keeps this share
     axis_refit: bool = True                               # plane on a vessel's axis: the real axis turns a tilted prior
     axis_turn_deg: float = Field(7.5, gt=0.0, le=90.0)    # ... when it lies farther than this from the prior's z
@@ -87,7 +90,8 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         if ring > 0:
             rim = refit_rim(every, prior, ring, cfg.max_refit_deg)
         elif float(getattr(reg, "feature_hollow_m", 0.0)) > 0:
-            rim = refit_hollow(pts, prior, 2.0 * cfg.max_refit_deg)   # a rim all round holds a larger tilt
+            hollow = every[grow_hollow(every, labels, prior, cfg.neck_fraction)] if cfg.scoop_growth else pts
+            rim = refit_hollow(hollow, prior, 2.0 * cfg.max_refit_deg)   # a rim all round holds a larger tilt
     if rim is None and (not cfg.refit or (feature_type == "plane" and len(pts) < cfg.min_points)):
         support = min(1.0, len(pts) / max(cfg.min_points, 1))
         return _frame(prior, feature_type, 0.5 * fit_quality * support, len(pts), 0.0, extent)

@@ -11,7 +11,9 @@ origin, the plane through its points the rim plane.
 A scoop's frame is its hollow's rim plane, origin at the rim's middle, z out of the concave side. The
 labelled real points are the hollow; the highest of them in every sector round it are its rim; the plane
 through those is the rim plane, and an ellipse through them (those toward the handle, where a neck joins
-or the rim fades out, left out) gives the middle.
+or the rim fades out, left out) gives the middle. A twin's bowl shorter than the real one labels only part
+of it (the tip side, where the twin's tip was put), so the hollow is first grown along the tool over the
+real points, slice by slice, until its section narrows into the neck (grow_hollow).
 """
 from __future__ import annotations
 
@@ -129,6 +131,52 @@ def hollow_depth(region: np.ndarray, feature2twin: np.ndarray) -> float:
         return 0.0
     depth = -float(np.median(h[middle]))
     return depth if depth > 0.1 * np.sqrt(half_u * half_v) else 0.0
+
+
+def grow_hollow(points: np.ndarray, labelled: np.ndarray, prior: np.ndarray, neck_fraction: float,
+                min_slice_points: int = 5) -> np.ndarray:
+    """(N,) bool: the labelled real points of a hollow (labelled (N,) bool over points (N, 3)) and the real points
+    beside them along the tool that belong to the same bowl. The points are cut in slices across the prior's
+    x (along the tool), those at the hollow's heights (along the prior's z, its labelled depth and half of it
+    either way); from the labelled slices the region grows slice by slice, either way, while a slice is at
+    least neck_fraction as wide as the widest labelled one: a bowl ends where it narrows into its neck (the
+    handle beyond is much narrower) or where its points end (the tip). A bowl longer than the twin's is
+    labelled only where the twin's lay, and the middle of those labels is off the real bowl's middle."""
+    labelled = np.asarray(labelled, bool)
+    if labelled.sum() < 30:
+        return labelled
+    z0, x0, o0 = prior[:3, 2], prior[:3, 0], prior[:3, 3]
+    y0 = np.cross(z0, x0)
+    rel = points - o0
+    h, u, v = rel @ z0, rel @ x0, rel @ y0
+    lo, hi = np.percentile(h[labelled], [2, 98])
+    band = (h > lo - 0.5 * (hi - lo)) & (h < hi + 0.5 * (hi - lo))
+    width = max(0.003, float(np.ptp(u[labelled])) / 30.0)
+    bins = np.floor((u - u[labelled].min()) / width).astype(np.int64)
+    span: dict[int, float] = {}
+    for b in np.unique(bins[band]):
+        vb = v[band & (bins == b)]
+        if len(vb) >= min_slice_points:
+            span[int(b)] = float(np.subtract(*np.percentile(vb, [98, 2])))
+    # the slices the labels cover (most of their points labelled) keep their labels: beside them lie the
+    # bowl's outer lip and stray points; the slices the bowl goes on over beyond them are what the twin missed
+    covered = [b for b in span if labelled[band & (bins == b)].mean() >= 0.5]
+    if not covered:
+        return labelled
+    lab_first, lab_last = min(covered), max(covered)
+    widest = max(span[b] for b in covered)
+
+    def wide(b: int) -> bool:
+        return span.get(b, 0.0) >= neck_fraction * widest
+
+    first, last = lab_first, lab_last
+    # a slice left empty (dropout, a glint) between two wide ones does not end the bowl
+    while wide(first - 1) or (wide(first - 2) and first - 1 not in span):
+        first -= 1 if wide(first - 1) else 2
+    while wide(last + 1) or (wide(last + 2) and last + 1 not in span):
+        last += 1 if wide(last + 1) else 2
+    beyond = ((bins >= first) & (bins < lab_first)) | ((bins > lab_last) & (bins <= last))
+    return labelled | (band & beyond)
 
 
 def refit_hollow(points: np.ndarray, prior: np.ndarray, max_tilt_deg: float, n_sectors: int = 36,

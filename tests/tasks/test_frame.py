@@ -381,3 +381,29 @@ def test_a_tip_is_pinned_by_a_real_round_part_behind_it_and_not_by_a_flat_one():
         assert tip_pinned(reg, "vertex", FrameConfig()) is pinned
         assert tip_pinned(reg, "vertex", FrameConfig(tip_axis_refit=False)) is False
         assert tip_pinned(reg, "plane", FrameConfig()) is False
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_a_scoop_labelled_only_toward_its_tip_grows_to_its_neck_and_is_centred_on_the_whole_bowl(seed):
+    from dataclasses import replace
+    rng = np.random.default_rng(seed)
+    truth = frame_matrix([0.0, 0.0, 0.45], [0.1, -0.2, -1.0], [1, 0, 0])
+    # a paddle-like bowl 110 x 66 mm, 6 mm deep below its rim plane, narrowing into a handle 12 mm wide
+    a, b, depth, n = 0.055, 0.033, 0.006, 12000
+    r, t = np.sqrt(rng.uniform(0, 1, n)), rng.uniform(0, 2 * np.pi, n)
+    bowl = np.stack([a * r * np.cos(t), b * r * np.sin(t), depth * (r ** 2 - 1.0)], 1)
+    s = rng.uniform(0.0, 0.15, 3000)
+    handle = np.stack([-a + 0.005 - s, rng.uniform(-0.006, 0.006, 3000), 0.05 * s], 1)
+    local = np.concatenate([bowl, handle]) + rng.normal(0, 0.0004, (n + 3000, 3))
+    pts = local @ truth[:3, :3].T + truth[:3, 3]
+    labels = (np.arange(len(local)) < n) & (local[:, 0] > a - 0.065)      # the twin's 65 mm bowl, at the tip
+    prior = truth.copy()
+    prior[:3, 3] = truth[:3, 3] + truth[:3, 0] * (a - 0.0325)               # the middle of the labels
+    reg = replace(_registration(pts, None, labels.astype(int), prior, extent=0.065), feature_hollow_m=0.006)
+    got = {}
+    for grow in (True, False):
+        frame = fit_frame(reg, "plane", FrameConfig(scoop_growth=grow))
+        off = (np.array(frame.origin) - truth[:3, 3]) @ truth[:3, :3]
+        got[grow] = off, _angle(np.array(frame.z_axis), truth[:3, 2])
+    assert np.linalg.norm(got[True][0]) < 0.004 and got[True][1] < 3.0
+    assert got[False][0][0] > 0.006          # the labels' own rim: pulled toward the tip
