@@ -88,7 +88,7 @@ def refit_rim(points: np.ndarray, prior: np.ndarray, radius_m: float, max_tilt_d
     if len(top) < 12:
         return None
     Q = points[top]
-    z, c = _plane(Q, z0, tol_m)
+    z, c = rim_plane(Q, z0, tol_m)
     if np.degrees(np.arccos(np.clip(z @ z0, -1.0, 1.0))) > max_tilt_deg:
         z, c = z0, o0 + z0 * float(np.median(h[top]))
     f1, f2 = basis_across(z)
@@ -205,7 +205,7 @@ def refit_hollow(points: np.ndarray, prior: np.ndarray, max_tilt_deg: float, n_s
     if len(np.unique(sector[top])) < 0.75 * n_sectors:
         return None
     Q = points[np.asarray(top, np.int64)]
-    z, c = _plane(Q, z0, tol_m)
+    z, c = rim_plane(Q, z0, tol_m)
     if np.degrees(np.arccos(np.clip(z @ z0, -1.0, 1.0))) > max_tilt_deg:
         z, c = z0, o0 + z0 * float(np.median(h[top]))
     f1 = e1 - (e1 @ z) * z
@@ -229,7 +229,7 @@ def refit_hollow(points: np.ndarray, prior: np.ndarray, max_tilt_deg: float, n_s
     return RimFit(origin, z, Q, float(0.25 * (np.ptp(qu) + np.ptp(qv))), resid, 1.0)
 
 
-def _plane(Q: np.ndarray, z0: np.ndarray, tol_m: float, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
+def rim_plane(Q: np.ndarray, z0: np.ndarray, tol_m: float, iterations: int = 6) -> tuple[np.ndarray, np.ndarray]:
     """A plane through the rim points (K, 3), trimmed of those off it (a handle's top): normal (sign of z0), point."""
     keep = np.ones(len(Q), bool)
     z, c = z0, Q.mean(0)

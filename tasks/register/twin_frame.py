@@ -16,6 +16,7 @@ from twinframe.core.errors import ConfigError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.core.lazy import lazy_import
 from twinframe.tasks.frame_axis import end_face, lip_point
+from twinframe.tasks.frame_rim import rim_plane
 from twinframe.tasks.register.twin import TwinSample, exposed, mesh_faces, sample_faces, sample_twin
 
 spatial = lazy_import("scipy.spatial")
@@ -63,7 +64,7 @@ def complete_feature(twin: TwinFeature, sample: TwinSample | None = None) -> tup
         o = L.mean(0) - centre
     o = o / np.linalg.norm(o)
     if twin.feature_type == "plane":
-        dish = _dish(L, o)
+        dish = _dish(L, o, size)
         if dish is not None:                    # a hollow (a scoop): the plane of its rim, not of its floor
             return dish
         near = spatial.cKDTree(L).query(S, distance_upper_bound=0.003)[0] < np.inf     # the flat face by the labels
@@ -115,39 +116,61 @@ def _plane(L, L_n, S, S_n, o, spacing, size, mesh):
     return frame_from_axes(origin, z, x, z_is_unit=True), float(max(np.ptp(u), np.ptp(w))), face
 
 
-def _dish(L, o, n_sectors: int = 36):
+def _dish(L, o, size, n_sectors: int = 36):
     """feature2twin (4, 4), size and rim points of a labelled hollow (K, 3) that opens toward o: its points
     curve up from a floor to a rim all round (a scoop), unlike a flat face, a ring (no floor) or a dome.
     The frame is the rim's plane: origin at the middle of the rim, z out of the concave side. None when
-    the labels are no such hollow."""
+    the labels are no such hollow. A hollow labelled from one side (a spoon's bowl seen past its near wall)
+    has its border low there and its smallest axis tilted toward it: the rim is the highest border points
+    of each sector, the floor check asks that most sectors' rim stand high above the middle, and the rim's
+    plane (trimmed of the low sectors) is taken as the hollow's up once more."""
     c = L.mean(0)
     n = _smallest_axis(L, o)
     e1 = orthogonal_unit(np.linalg.eigh(np.cov((L - c).T))[1][:, 2], n)
-    e2 = np.cross(n, e1)
     rel = L - c
-    d, u, v = rel @ n, rel @ e1, rel @ e2
-    half_u, half_v = (0.5 * float(np.subtract(*np.percentile(a, [98, 2]))) for a in (u, v))
-    if min(half_u, half_v) <= 0 or np.ptp(d) < 0.12 * np.sqrt(half_u * half_v) * 2:
-        return None                                               # flat: a face, not a hollow
-    mu, mv = 0.5 * (u.max() + u.min()), 0.5 * (v.max() + v.min())
-    rad = np.hypot((u - mu) / half_u, (v - mv) / half_v)          # 0 in the middle, 1 at the border
-    middle, border = rad < 0.35, rad > 0.75
-    if middle.sum() < 5 or border.sum() < 5 or np.median(d[border]) - np.median(d[middle]) < 0.5 * np.ptp(d):
-        return None                                               # no floor (a ring), or bulging toward o
-    sector = np.floor((np.arctan2(v - mv, u - mu) + np.pi) / (2 * np.pi) * n_sectors).astype(np.int64) % n_sectors
-    rim_idx = []
-    for k in np.unique(sector[border]):
-        ins = np.flatnonzero(border & (sector == k))
-        rim_idx.extend(ins[d[ins] > d[ins].max() - 0.001])        # the sector's highest points: the rim there
-    rim = L[np.asarray(rim_idx, np.int64)]
-    if len(np.unique(sector[rim_idx])) < 0.75 * n_sectors:
-        return None
-    z = _smallest_axis(rim, n)
+    for _ in range(2):
+        e2 = np.cross(n, e1)
+        d, u, v = rel @ n, rel @ e1, rel @ e2
+        half_u, half_v = (0.5 * float(np.subtract(*np.percentile(a, [98, 2]))) for a in (u, v))
+        if min(half_u, half_v) <= 0 or np.ptp(d) < 0.12 * np.sqrt(half_u * half_v) * 2:
+            return None                                           # flat: a face, not a hollow
+        mu, mv = 0.5 * (u.max() + u.min()), 0.5 * (v.max() + v.min())
+        rad = np.hypot((u - mu) / half_u, (v - mv) / half_v)      # 0 in the middle, 1 at the border
+        middle, border = rad < 0.35, rad > 0.75
+        if middle.sum() < 5 or border.sum() < 5:
+            return None                                           # no floor: a ring
+        sector = np.floor((np.arctan2(v - mv, u - mu) + np.pi) / (2 * np.pi) * n_sectors).astype(np.int64) % n_sectors
+        sectors = np.unique(sector[border])
+        if len(sectors) < 0.75 * n_sectors:
+            return None
+        tops = np.array([d[border & (sector == k)].max() for k in sectors])
+        rim_h, floor = float(np.median(tops)), float(np.median(d[middle]))
+        if rim_h - floor < 0.5 * np.ptp(d):
+            return None                                           # bulging toward o, or no floor below the rim
+        # the sector's highest points are the rim there, unless they lie low (the far edge of labels that end
+        # part way up an unseen wall)
+        rim_idx, high = [], tops >= rim_h - 0.25 * (rim_h - floor)
+        for k, top in zip(sectors[high], tops[high]):
+            ins = np.flatnonzero(border & (sector == k))
+            rim_idx.extend(ins[d[ins] > top - 0.001])
+        rim = L[np.asarray(rim_idx, np.int64)]
+        z, _ = rim_plane(rim, n, max(0.001, 0.005 * size))
+        if float(z @ n) > np.cos(np.radians(1.0)):
+            break
+        n = z                                                     # the rim's plane is the hollow's up
     x = orthogonal_unit(e1, z)
     y = np.cross(z, x)
     rc = rim.mean(0)
     ru, rv = (rim - rc) @ x, (rim - rc) @ y
-    origin = rc + x * 0.5 * (ru.max() + ru.min()) + y * 0.5 * (rv.max() + rv.min())
+    mid = np.array([0.5 * (ru.max() + ru.min()), 0.5 * (rv.max() + rv.min())])
+    if not high.all() and len(rim) >= 10:              # part of the rim unseen: an ellipse through the rest
+        A = np.column_stack([ru ** 2, rv ** 2, ru, rv])
+        ka, kb, kc, kd = np.linalg.lstsq(A, np.ones(len(rim)), rcond=None)[0]
+        if ka > 0 and kb > 0:
+            centre = np.array([-kc / (2 * ka), -kd / (2 * kb)])
+            if np.linalg.norm(centre - mid) < 0.25 * min(np.ptp(ru), np.ptp(rv)):
+                mid = centre
+    origin = rc + x * mid[0] + y * mid[1]
     return frame_from_axes(origin, z, x, z_is_unit=True), float(np.sqrt(np.ptp(ru) * np.ptp(rv))), L
 
 

@@ -275,3 +275,20 @@ def test_the_tip_cue_prefers_the_pose_whose_tip_ends_the_real_material_on_its_ax
     assert support[0] == pytest.approx(1.0)           # at the collet: the material ends at the tip
     assert support[1] < 0.05                          # turned end for end: the tip in the air behind the housing
     assert support[2] < 0.2                           # 10 cm back: the tip inside the housing, material ahead
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_hollow_labelled_only_up_to_part_of_its_near_wall_is_framed_at_its_rim_all_round(seed):
+    from twinframe.tasks.register.twin_frame import _dish
+    rng = np.random.default_rng(seed)
+    # a spoon's bowl (70 x 42 mm, 12 mm deep, rim plane z = 0) seen past its near wall: the labels end half way
+    # up that wall, so the border there is low and the labels' smallest axis tilts toward it
+    a, b, depth = 0.035, 0.021, 0.012
+    r, t = np.sqrt(rng.uniform(0, 1, 4000)), rng.uniform(0, 2 * np.pi, 4000)
+    bowl = np.stack([a * r * np.cos(t), b * r * np.sin(t), depth * (r ** 2 - 1.0)], 1)
+    labels = bowl[bowl[:, 1] > -0.5 * b]
+    found = _dish(labels, np.array([0.0, -0.3, 0.95]) / np.linalg.norm([0.0, -0.3, 0.95]), 0.25)
+    assert found is not None
+    T = found[0]
+    assert np.degrees(np.arccos(T[2, 2])) < 2.0
+    assert np.linalg.norm(T[:2, 3]) < 0.0015 and abs(T[2, 3]) < 0.0015
