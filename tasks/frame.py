@@ -26,7 +26,8 @@ class FrameConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     min_confidence: float = Field(0.4, ge=0.0, le=1.0)    # a frame less sure than this is refused (tasks/frame_gate.py;
     # 0.4, with the evidence gate: on benchmarks/real_objects.py --captures 3 it kept 162 of 163 right frames and
-    # refused 4 of 5 wrong ones, on benchmarks/end_to_end.py kept 68 of 68 and refused 4 of 7; best on both: 0.35-0.4)
+    # refused 4 of 5 wrong ones (163 of 164 and 4 of 4 with the scoop growth), on benchmarks/end_to_end.py kept 68
+    # of 68 and refused 4 of 7; best on both: 0.35-0.4)
     plane_inlier_m: float = Field(0.002, gt=0.0)          # robust plane fit: residual scale floor
     normal_agreement_deg: float = Field(40.0, gt=0.0, le=90.0)  # labelled points facing farther from z are not the face
     max_refit_deg: float = Field(15.0, gt=0.0, le=90.0)   # a refit turning z farther from the prior is not trusted
