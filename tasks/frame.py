@@ -15,7 +15,7 @@ from twinframe.core.artifacts import FeatureFrame, TwinFeature
 from twinframe.core.errors import ConfigError, PipelineError
 from twinframe.core.geometry import frame_from_axes, orthogonal_unit
 from twinframe.tasks.frame_axis import revolution_axis
-from twinframe.tasks.frame_rim import refit_hollow, refit_rim
+from twinframe.tasks.frame_rim import grow_hollow, refit_hollow, refit_rim
 
 FEATURE_TYPES = ("plane", "edge", "vertex")
 
@@ -26,7 +26,8 @@ class FrameConfig(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     min_confidence: float = Field(0.4, ge=0.0, le=1.0)    # a frame less sure than this is refused (tasks/frame_gate.py;
     # 0.4, with the evidence gate: on benchmarks/real_objects.py --captures 3 it kept 162 of 163 right frames and
-    # refused 4 of 5 wrong ones, on benchmarks/end_to_end.py kept 68 of 68 and refused 4 of 7; best on both: 0.35-0.4)
+    # refused 4 of 5 wrong ones (163 of 164 and 4 of 4 with the scoop growth), on benchmarks/end_to_end.py kept 68
+    # of 68 and refused 4 of 7; best on both: 0.35-0.4)
     plane_inlier_m: float = Field(0.002, gt=0.0)          # robust plane fit: residual scale floor
     normal_agreement_deg: float = Field(40.0, gt=0.0, le=90.0)  # labelled points facing farther from z are not the face
     max_refit_deg: float = Field(15.0, gt=0.0, le=90.0)   # a refit turning z farther from the prior is not trusted
@@ -45,6 +46,9 @@ class FrameConfig(BaseModel):
     tip_axis_min_radius_m: float = Field(0.006, gt=0.0)   # ... a thinner part (a shaft) has normals too noisy to tell
     handle_cue: bool = True                               # edge: the spine is the blade's side in line with the handle
     rim_refit: bool = True                                # plane: a rim (an opening, a scoop) is refit from its top all round
+    scoop_growth: bool = True                             # plane: a hollow's labels grow along the tool to its neck
+    neck_fraction: float = Field(0.5, gt=0.0, le=1.0)     # ... where its section narrows below this share of its
+    # widest (tasks/frame_rim.py grow_hollow; on the real-dev spoons any share from 0.4 to 0.7 frames them right)
     unseen_opening: float = Field(0.3, ge=0.0, le=1.0)   # plane: an opening seen from behind its plane keeps this share
     axis_refit: bool = True                               # plane on a vessel's axis: the real axis turns a tilted prior
     axis_turn_deg: float = Field(7.5, gt=0.0, le=90.0)    # ... when it lies farther than this from the prior's z
@@ -87,7 +91,8 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         if ring > 0:
             rim = refit_rim(every, prior, ring, cfg.max_refit_deg)
         elif float(getattr(reg, "feature_hollow_m", 0.0)) > 0:
-            rim = refit_hollow(pts, prior, 2.0 * cfg.max_refit_deg)   # a rim all round holds a larger tilt
+            hollow = every[grow_hollow(every, labels, prior, cfg.neck_fraction)] if cfg.scoop_growth else pts
+            rim = refit_hollow(hollow, prior, 2.0 * cfg.max_refit_deg)   # a rim all round holds a larger tilt
     if rim is None and (not cfg.refit or (feature_type == "plane" and len(pts) < cfg.min_points)):
         support = min(1.0, len(pts) / max(cfg.min_points, 1))
         return _frame(prior, feature_type, 0.5 * fit_quality * support, len(pts), 0.0, extent)
