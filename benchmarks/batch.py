@@ -1,7 +1,9 @@
 """Batch scale-out: a sweep of feature runs (tasks x twin seeds) cold serially, with --workers 2 and on a
 --cluster local:2, then again fully cached, then the same items computed without Prefect in one process and in
 two (the machine's own ceiling for the speedup), then a store holding 10,000 more run records.
-Prints a table, then one RESULT line.
+Each batch is timed once the Prefect server has finished writing the one before (its recorders write in
+batches, seconds behind, into the SQLite the next batch needs), and the cached batch also at once after
+the cold ones, as a user re-running straight away meets it. Prints a table, then one RESULT line.
 
     .venv/bin/python benchmarks/batch.py [--tasks 4] [--seeds 4] [--workers 2] [--port 4200] [--records 10000]
 """
@@ -36,9 +38,24 @@ def batch_file(folder: Path, tasks: int, seeds: int) -> Path:
 
 
 CPU_S: dict[str, float] = {}      # CPU seconds of each batch's processes, and of the Prefect server meanwhile
+SETTLE_S: dict[str, float] = {}   # how long the server took to finish writing the batch before each one
 
 
-def timed_batch(label: str, path: Path, store: Path, env: dict, *extra: str) -> tuple[float, dict]:
+def settle(env: dict, quiet_cpu: float = 0.05, max_s: float = 180.0) -> float:
+    """Wait until the Prefect server has written what the last batch sent it (its task-run recorder and event
+    persister work in batches, seconds behind): under quiet_cpu CPU seconds in a second. Returns the wait.
+    A batch timed while the server still works through the one before shares its SQLite with those writes."""
+    pids, t0 = _server_pids(env), time.perf_counter()
+    while time.perf_counter() - t0 < max_s:
+        before = _cpu_seconds(pids)
+        time.sleep(1.0)
+        if _cpu_seconds(pids) - before < quiet_cpu:
+            break
+    return time.perf_counter() - t0
+
+
+def timed_batch(label: str, path: Path, store: Path, env: dict, *extra: str, settled: bool = True) -> tuple[float, dict]:
+    SETTLE_S[label] = settle(env) if settled else 0.0
     server0 = _cpu_seconds(_server_pids(env))
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "twinframe.flows.cli.main", "batch", str(path), "--store",
@@ -201,6 +218,8 @@ def main() -> None:
     serial_s, serial = timed_batch("serial", path, work / "serial", env, "--workers", "1")
     workers_s, _ = timed_batch("workers", path, work / "workers", env, "--workers", w)
     cluster_s, _ = timed_batch("cluster", path, work / "cluster", env, "--cluster", f"local:{w}")
+    # right after the cold batches, as a user re-running at once meets it: the server still writes their records
+    hot_s, _ = timed_batch("cached at once", path, work / "serial", env, settled=False)
     cached_s, cached = timed_batch("cached", path, work / "serial", env)              # default: the cores here
     cached_serial_s, cached_serial = timed_batch("cached serial", path, work / "serial", env, "--workers", "1")
     hits = [(r["ran"], r["cached"]) for r in cached["runs"] + cached_serial["runs"]]
@@ -221,10 +240,14 @@ def main() -> None:
     print(f"batch benchmark on {os.cpu_count()} cores: {n} feature runs ({args.tasks} tasks x {args.seeds} twin seeds), "
           f"{ok} ok")
     rows = [("cold, serially (--workers 1)", serial_s), (f"cold, --workers {w}", workers_s),
-            (f"cold, --cluster local:{w}", cluster_s), (f"fully cached, default (--workers {os.cpu_count()})", cached_s),
+            (f"cold, --cluster local:{w}", cluster_s),
+            (f"fully cached, at once after the cold batches (--workers {os.cpu_count()})", hot_s),
+            (f"fully cached, default (--workers {os.cpu_count()})", cached_s),
             ("fully cached, --workers 1", cached_serial_s), ("engine time per cached item (serial)", per_item_s)]
     for name, v in rows:
-        print(f"  {name:<46} {v:8.2f} s")
+        print(f"  {name:<66} {v:8.2f} s")
+    print("  each timed once the Prefect server had written the batch before (waits: " + ", ".join(
+        f"{k} {v:.0f} s" for k, v in SETTLE_S.items() if v > 0) + "), except the one 'at once'")
     print(f"  speedup with --workers {w}: {serial_s / workers_s:.2f} (goal >= 1.7); cluster / workers "
           f"{cluster_s / workers_s:.2f} (goal <= 1.15)")
     print(f"  the stages alone, without Prefect: {bare1_s:.2f} s in one process, {bare2_s:.2f} s in {w} "
@@ -236,7 +259,7 @@ def main() -> None:
     for k in before:
         print(f"    {k:<30} {before[k] * 1000:8.1f} ms -> {after[k] * 1000:8.1f} ms (+{overhead[k] * 1000:.1f} ms)")
     print(f"RESULT batch serial_s={serial_s:.2f} workers2_s={workers_s:.2f} speedup={serial_s / workers_s:.3f} "
-          f"cluster2_s={cluster_s:.2f} cached_s={cached_s:.2f} cached_serial_s={cached_serial_s:.2f} "
+          f"cluster2_s={cluster_s:.2f} cached_s={cached_s:.2f} cached_at_once_s={hot_s:.2f} cached_serial_s={cached_serial_s:.2f} "
           f"per_item_overhead_s={per_item_s:.3f} runs10k_start_overhead_s={overhead['run start']:.4f} "
           f"runs10k_status_overhead_s={overhead['status']:.4f} runs10k_ls_overhead_s={overhead['artifacts ls --run latest']:.4f} "
           f"runs10k_gc_overhead_s={overhead['artifacts gc --dry-run']:.4f} bare_speedup={bare1_s / bare2_s:.3f} items={n}")
