@@ -317,11 +317,10 @@ def _build_concept_map(synonyms: dict[str, list[str]]) -> dict[str, list[str]]:
                 collapsed.append((key, token))
             elif token not in out.setdefault(key, []):
                 out[key].append(token)
+    words = set(out)                                 # keys of whole phrases and single words
     for key, token in collapsed:
-        if key not in out or token in out[key]:
-            out.setdefault(key, [])
-            if token not in out[key]:
-                out[key].append(token)
+        if key not in words and token not in out.setdefault(key, []):
+            out[key].append(token)
     return out
 
 
