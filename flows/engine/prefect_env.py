@@ -39,13 +39,18 @@ _QUIET = {
 # answered 503 and retried by the client 2-4 s later. With its default of one event per transaction the
 # task-run recorder commits every few milliseconds during a run (and the event persister every 20
 # events), so most runs of a batch lost 2 s there; writing both in batches (task runs and events at most
-# 5 s late in the UI) leaves few commits to collide with.
+# 5 s late in the UI) leaves few commits to collide with, and the server's transactions begin IMMEDIATE
+# (SERVER_MODULE), so one that meets another writer waits for it instead of failing.
 _SERVER = {
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_BATCH_SIZE": "500",
     "PREFECT_SERVER_SERVICES_TASK_RUN_RECORDER_FLUSH_INTERVAL": "5",
     "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_BATCH_SIZE": "500",
     "PREFECT_SERVER_SERVICES_EVENT_PERSISTER_FLUSH_INTERVAL": "5",
 }
+
+
+# Prefect's `prefect server start`, with its SQLite write transactions begun IMMEDIATE (see that module).
+SERVER_MODULE = "twinframe.flows.engine.prefect_server"
 
 
 def prefect_home() -> Path:
@@ -132,7 +137,7 @@ def ensure_server(port: int, progress=lambda msg: None, wait_s: float = 90.0) ->
     log = open(home / "server.log", "ab")
     env = server_env(home)
     progress(f"starting the local Prefect server on 127.0.0.1:{port} (once; later runs reuse it)")
-    proc = subprocess.Popen([sys.executable, "-m", "prefect", "server", "start", "--host", "127.0.0.1",
+    proc = subprocess.Popen([sys.executable, "-m", SERVER_MODULE, "server", "start", "--host", "127.0.0.1",
                              "--port", str(port)], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
                             env=env, start_new_session=True)   # detached: it outlives this run
     (home / "server.pid").write_text(str(proc.pid))
@@ -203,7 +208,7 @@ def _is_prefect_server(pid: int) -> bool:
         words = out.split()
     except OSError:
         return False
-    return "prefect" in words and "server" in words and "start" in words
+    return bool({"prefect", SERVER_MODULE} & set(words)) and "server" in words and "start" in words
 
 
 def _silence_console(log_dir: Path | None) -> None:
