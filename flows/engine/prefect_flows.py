@@ -6,7 +6,10 @@ only after `twinframe.flows.engine.prefect_env.configure`, which chooses the API
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import dataclasses
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import as_completed as threads_completed
 from typing import Any, Callable, Optional
 
 from prefect import flow, get_run_logger, tags, task
@@ -72,8 +75,8 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
     is run again, at most `plan.retries` times: Dask re-runs it on another worker itself; a process
     pool breaks as a whole, so the items it lost go to a fresh pool. Then it is reported failed.
 
-    The items numbered in `here` (those with nothing to compute) run in this process, as subflows,
-    while the workers start and take the others: shipping a run that only reads the store to another
+    The items numbered in `here` (those with nothing to compute) run in this process, as subflows, a
+    few at once in threads, while the workers start and take the others: shipping a run that only reads the store to another
     process costs more than the run. No worker is started when every item is `here`.
     """
     plan = plan or Plan("serial")
@@ -105,9 +108,9 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
             with pool.task_runner() if pool else contextlib.nullcontext() as runner:
                 futures = {runner.submit(item_task.with_options(task_run_name=_run_name(items[i], i)),
                                          parameters={"item": items[i], **kwargs}): i for i in todo} if todo else {}
-                for i in local:
-                    rows[i] = run_one(items[i], **kwargs)
-                    progress(rows[i])
+                for i, row in _run_stored(local):
+                    rows[i] = row
+                    progress(row)
                 local = []
                 for future in as_completed(list(futures)):
                     i = futures[future]
@@ -124,8 +127,30 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
             todo = sorted(again)
         return rows
 
+    def _run_stored(indices: list[int]):
+        """(index, row) of the items in `indices`, as they finish, run `STORED_AT_ONCE` at a time in threads here.
+
+        Such a run only reads the store; most of its time is spent waiting for the Prefect API (about ten
+        calls to create, name, start and end its flow run and publish its artifact), which threads overlap.
+        Each thread runs in a copy of this context, so its run is a subflow of the batch's flow run, as it
+        would be here in sequence (what Prefect's thread pool task runner does for its tasks).
+        """
+        if not indices:
+            return
+        with ThreadPoolExecutor(max_workers=min(len(indices), STORED_AT_ONCE),
+                                thread_name_prefix="twinframe-stored") as pool:
+            futures = {pool.submit(contextvars.copy_context().run, run_one, items[i], **kwargs): i for i in indices}
+            for future in threads_completed(futures):
+                yield futures[future], future.result()
+
     with tags("twinframe", "flow:batch"):
         return _batch()
+
+
+# Runs with every stage stored, run at once in threads of the batch process: enough to keep the local
+# server busy while each waits for its answers (a fully cached 16-item batch on 2 cores: 5.8-6.5 s with one
+# at a time, 4.9-5.6 s with four).
+STORED_AT_ONCE = 4
 
 
 def _run_name(item: Any, i: int) -> str:

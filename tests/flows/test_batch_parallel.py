@@ -165,8 +165,25 @@ def test_runs_with_every_stage_stored_run_here_and_only_the_rest_go_to_workers(t
     assert [r["worker"].endswith(here) for r in rows] == [True, True, False]     # item 3 computed in a worker
     assert [(r["ran"], r["cached"]) for r in rows] == [(0, 1), (0, 1), (1, 0)]
     assert batch.run_batch(path, json_out=True, store_override=toy.store, quiet=True, workers=2) == 0
-    assert all(r["worker"].endswith(here) for r in _rows(capsys))                 # nothing to compute: no pool
+    rows = _rows(capsys)
+    assert all(r["worker"].endswith(here) for r in rows)                          # nothing to compute: no pool
     assert batch.nothing_to_compute(batch.read_batch(path)[0], str(toy.store), None) == {0, 1, 2}
+    # Run a few at once in threads, each is still a subflow of the batch's flow run, each its own.
+    assert sorted(_subflow_names_of_latest_batch("all")) == sorted(f"toy-{r['run_id']}" for r in rows)
+
+
+def _subflow_names_of_latest_batch(name: str) -> list[str]:
+    from prefect import get_client
+    from prefect.client.schemas.filters import FlowRunFilter, TaskRunFilter
+    from prefect.client.schemas.sorting import FlowRunSort
+
+    with get_client(sync_client=True) as client:
+        latest = client.read_flow_runs(flow_run_filter=FlowRunFilter(name={"any_": [name]}),
+                                       sort=FlowRunSort.START_TIME_DESC, limit=1)[0]
+        tracking = client.read_task_runs(task_run_filter=TaskRunFilter(flow_run_id={"any_": [latest.id]}))
+        children = client.read_flow_runs(flow_run_filter=FlowRunFilter(
+            parent_task_run_id={"any_": [t.id for t in tracking]}))
+    return [c.name for c in children]
 
 
 @pytest.mark.slow
