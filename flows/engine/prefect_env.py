@@ -49,6 +49,8 @@ _SERVER = {
 }
 
 
+_SERVER_CSRF = ("PREFECT_SERVER_API_CSRF_PROTECTION_ENABLED", "PREFECT_SERVER_CSRF_PROTECTION_ENABLED")
+
 # Prefect's `prefect server start`, with its SQLite write transactions begun IMMEDIATE (see that module).
 SERVER_MODULE = "twinframe.flows.engine.prefect_server"
 
@@ -72,6 +74,10 @@ def configure(mode: str = "server", port: int = 4200, log_dir: Path | None = Non
         url = f"http://127.0.0.1:{port}/api"
         ensure_server(port, progress)
         os.environ["PREFECT_API_URL"] = url
+        if not any(os.environ.get(k, "").lower() in ("1", "true") for k in _SERVER_CSRF):
+            # The local server asks for no CSRF token (Prefect's default), so a client need not fetch one: each
+            # subflow's tracking task run is created on a client of its own, one request more per run.
+            os.environ.setdefault("PREFECT_CLIENT_CSRF_SUPPORT_ENABLED", "false")
         where = url
     _silence_console(log_dir)
     # Prefect's API log worker writes "--- Error logging to API ---" to stderr when the server is gone;

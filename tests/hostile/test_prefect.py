@@ -180,6 +180,19 @@ def test_the_local_server_records_task_runs_in_batches_unless_told_otherwise(mon
     assert env["PREFECT_SERVER_ANALYTICS_ENABLED"] == "false" and env["DO_NOT_TRACK"] == "1"
 
 
+def test_a_client_of_the_local_server_fetches_no_csrf_token_unless_the_server_asks_for_one(monkeypatch):
+    monkeypatch.setattr(prefect_env, "ensure_server", lambda port, progress: None)
+    for name in ("PREFECT_API_URL", "PREFECT_CLIENT_CSRF_SUPPORT_ENABLED", *prefect_env._SERVER_CSRF):
+        monkeypatch.delenv(name, raising=False)
+    assert prefect_env.configure("server", 4999) == "http://127.0.0.1:4999/api"
+    assert os.environ["PREFECT_CLIENT_CSRF_SUPPORT_ENABLED"] == "false"
+    for name in ("PREFECT_API_URL", "PREFECT_CLIENT_CSRF_SUPPORT_ENABLED"):
+        monkeypatch.delenv(name)
+    monkeypatch.setenv("PREFECT_SERVER_CSRF_PROTECTION_ENABLED", "true")      # the server it starts will ask
+    prefect_env.configure("server", 4999)
+    assert "PREFECT_CLIENT_CSRF_SUPPORT_ENABLED" not in os.environ
+
+
 def test_nothing_leaves_the_machine_from_prefects_sdk_either(monkeypatch):
     """Prefect's SDK sends usage events from an interactive terminal at import unless DO_NOT_TRACK is set."""
     monkeypatch.setenv("PREFECT_API_URL", "http://example.invalid/api")
