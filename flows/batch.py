@@ -185,7 +185,8 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
     from twinframe.flows.engine.prefect_flows import batch_flow
     results = batch_flow(items, run_item, name=path.stem, plan=plan, progress=progress, failed=_failed_row,
                          kwargs={"store_root": store_root, "default_store": default_store,
-                                 "prefect_api": os.environ.get("PREFECT_API_URL")}, here=here)
+                                 "prefect_api": os.environ.get("PREFECT_API_URL")}, here=here,
+                         stored_at_once=stored_at_once(os.environ.get("PREFECT_API_URL", "")))
     wall = time.perf_counter() - t0
     from twinframe.flows import api
     from twinframe.flows.report.records import save_batch
@@ -203,6 +204,21 @@ def run_batch(path: Path, json_out: bool = False, store_override: Optional[Path]
                 print(f"{'':>5}why: {r['error']}", file=out)
         print(f"{len(results) - len(failed)} of {len(results)} runs ok in {wall:.1f} s ({plan.describe()})", file=out)
     return 1 if failed else 0
+
+
+# Runs with every stage stored, run at once in threads of the batch process: such a run mostly waits for
+# the API (about ten calls to create, name, start and end its flow run and publish its artifact). A fully
+# cached 16-item batch on 2 cores took 6.3-6.4 s one at a time and 5.1-6.2 s four at once on the local
+# server twinframe starts; on a plain `prefect server start`, whose SQLite answers concurrent writers 503
+# (retried 2 s later), 6.5-8.3 s one at a time and 9.3-9.5 s four at once.
+STORED_AT_ONCE = 4
+
+
+def stored_at_once(api_url: str) -> int:
+    """How many runs with nothing to compute go at once: STORED_AT_ONCE against the local server twinframe
+    started, one against any other (its database may not take concurrent writers)."""
+    from twinframe.flows.engine import prefect_env
+    return STORED_AT_ONCE if prefect_env.runs_our_server(api_url) else 1
 
 
 def plan_for(n_items: int, settings: BatchSettings, workers: Optional[int] = None, cluster: Optional[str] = None,

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -198,23 +199,40 @@ def stop_server() -> bool:
     return True
 
 
+def runs_our_server(url: str) -> bool:
+    """True when `url` is the API of the local server twinframe started here (through SERVER_MODULE, so its
+    SQLite transactions wait for each other rather than answer concurrent writers 503)."""
+    m = re.match(r"^http://(?:127\.0\.0\.1|localhost):(\d+)/api/?$", url or "")
+    try:
+        pid = int((prefect_home() / "server.pid").read_text())
+    except (OSError, ValueError):
+        return False
+    words = _command_line(pid)
+    return bool(m) and SERVER_MODULE in words and m.group(1) in words
+
+
 def _is_prefect_server(pid: int) -> bool:
-    """True when process `pid` is running `prefect server start` (read from /proc; elsewhere, from `ps`)."""
+    """True when process `pid` is running `prefect server start`."""
+    words = _command_line(pid)
+    return bool({"prefect", SERVER_MODULE} & set(words)) and "server" in words and "start" in words
+
+
+def _command_line(pid: int) -> list[str]:
+    """The words of process `pid`'s command line (read from /proc; elsewhere, from `ps`); [] when it is gone."""
     try:
         argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-        words = [a.decode(errors="replace") for a in argv]
+        return [a.decode(errors="replace") for a in argv]
     except FileNotFoundError:
         if Path("/proc/self").exists():
-            return False                                    # Linux, and the process is gone
+            return []                                       # Linux, and the process is gone
         try:                                                # macOS and the BSDs have no /proc
             out = subprocess.run(["ps", "-o", "command=", "-p", str(pid)], capture_output=True, text=True,
                                  timeout=5).stdout
         except (OSError, subprocess.SubprocessError):
-            return False
-        words = out.split()
+            return []
+        return out.split()
     except OSError:
-        return False
-    return bool({"prefect", SERVER_MODULE} & set(words)) and "server" in words and "start" in words
+        return []
 
 
 def _silence_console(log_dir: Path | None) -> None:

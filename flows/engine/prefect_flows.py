@@ -66,7 +66,8 @@ def _log_hits(hits: list[StageReport]) -> None:
 
 def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Optional[Plan] = None,
                kwargs: Optional[dict] = None, progress: Callable[[dict], None] = lambda row: None,
-               failed: Optional[Callable[[Any, str], dict]] = None, here: frozenset[int] = frozenset()) -> list[dict]:
+               failed: Optional[Callable[[Any, str], dict]] = None, here: frozenset[int] = frozenset(),
+               stored_at_once: int = 1) -> list[dict]:
     """Run each item (`run_one(item, **kwargs) -> row`) under one Prefect flow; rows come back in item order.
 
     Serially, an item's run is a subflow of the batch flow. In parallel, each item is a task of the
@@ -75,9 +76,10 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
     is run again, at most `plan.retries` times: Dask re-runs it on another worker itself; a process
     pool breaks as a whole, so the items it lost go to a fresh pool. Then it is reported failed.
 
-    The items numbered in `here` (those with nothing to compute) run in this process, as subflows, a
-    few at once in threads, while the workers start and take the others: shipping a run that only reads the store to another
-    process costs more than the run. No worker is started when every item is `here`.
+    The items numbered in `here` (those with nothing to compute) run in this process, as subflows,
+    `stored_at_once` at a time in threads, while the workers start and take the others: shipping a run
+    that only reads the store to another process costs more than the run. No worker is started when
+    every item is `here`.
     """
     plan = plan or Plan("serial")
     kwargs = kwargs or {}
@@ -128,7 +130,7 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
         return rows
 
     def _run_stored(indices: list[int]):
-        """(index, row) of the items in `indices`, as they finish, run `STORED_AT_ONCE` at a time in threads here.
+        """(index, row) of the items in `indices`, as they finish, run `stored_at_once` at a time in threads here.
 
         Such a run only reads the store; most of its time is spent waiting for the Prefect API (about ten
         calls to create, name, start and end its flow run and publish its artifact), which threads overlap.
@@ -137,7 +139,7 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
         """
         if not indices:
             return
-        with ThreadPoolExecutor(max_workers=min(len(indices), STORED_AT_ONCE),
+        with ThreadPoolExecutor(max_workers=max(1, min(len(indices), stored_at_once)),
                                 thread_name_prefix="twinframe-stored") as pool:
             futures = {pool.submit(contextvars.copy_context().run, run_one, items[i], **kwargs): i for i in indices}
             for future in threads_completed(futures):
@@ -146,11 +148,6 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
     with tags("twinframe", "flow:batch"):
         return _batch()
 
-
-# Runs with every stage stored, run at once in threads of the batch process: enough to keep the local
-# server busy while each waits for its answers (a fully cached 16-item batch on 2 cores: 5.8-6.5 s with one
-# at a time, 4.9-5.6 s with four).
-STORED_AT_ONCE = 4
 
 
 def _run_name(item: Any, i: int) -> str:

@@ -168,7 +168,9 @@ def test_runs_with_every_stage_stored_run_here_and_only_the_rest_go_to_workers(t
     rows = _rows(capsys)
     assert all(r["worker"].endswith(here) for r in rows)                          # nothing to compute: no pool
     assert batch.nothing_to_compute(batch.read_batch(path)[0], str(toy.store), None) == {0, 1, 2}
-    # Run a few at once in threads, each is still a subflow of the batch's flow run, each its own.
+    # Run a few at once in threads (the test's server is the local one), each is still a subflow of the
+    # batch's flow run, each its own.
+    assert batch.stored_at_once(os.environ["PREFECT_API_URL"]) == batch.STORED_AT_ONCE > 1
     assert sorted(_subflow_names_of_latest_batch("all")) == sorted(f"toy-{r['run_id']}" for r in rows)
 
 

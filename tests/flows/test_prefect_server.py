@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 
 from twinframe.flows.engine import prefect_env
 
@@ -68,8 +69,7 @@ def test_the_local_servers_transactions_wait_for_each_other_instead(tmp_path):
 
 def test_the_local_server_is_started_through_the_module_and_recognised_by_it(tmp_path, monkeypatch):
     monkeypatch.setenv("TWINFRAME_PREFECT_HOME", str(tmp_path))
-    look_alike = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", prefect_env.SERVER_MODULE,
-                                   "server", "start"], start_new_session=True)
+    look_alike = _sleeper(prefect_env.SERVER_MODULE, "server", "start")
     try:
         (tmp_path / "server.pid").write_text(str(look_alike.pid))
         assert prefect_env.stop_server() is True
@@ -83,3 +83,32 @@ def test_the_module_runs_prefects_own_command_line():
     out = subprocess.run([sys.executable, "-m", prefect_env.SERVER_MODULE, "server", "start", "--help"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and "--port" in out.stdout, out.stderr[-2000:]
+
+
+def test_only_the_local_server_started_through_the_module_counts_as_ours(tmp_path, monkeypatch):
+    monkeypatch.setenv("TWINFRAME_PREFECT_HOME", str(tmp_path))
+    assert not prefect_env.runs_our_server("http://127.0.0.1:4999/api")              # no pid file
+    ours = _sleeper(prefect_env.SERVER_MODULE, "server", "start", "--host", "127.0.0.1", "--port", "4999")
+    plain = _sleeper("prefect", "server", "start", "--port", "4999")
+    try:
+        (tmp_path / "server.pid").write_text(str(ours.pid))
+        assert prefect_env.runs_our_server("http://127.0.0.1:4999/api")
+        assert prefect_env.runs_our_server("http://localhost:4999/api/")
+        assert not prefect_env.runs_our_server("http://127.0.0.1:4998/api")          # another port
+        assert not prefect_env.runs_our_server("http://10.0.0.5:4999/api")           # another machine
+        assert not prefect_env.runs_our_server("https://api.prefect.cloud/api/accounts/a/workspaces/w")
+        (tmp_path / "server.pid").write_text(str(plain.pid))                          # Prefect's own command
+        assert not prefect_env.runs_our_server("http://127.0.0.1:4999/api")
+    finally:
+        for proc in (ours, plain):
+            proc.kill()
+            proc.wait()
+
+
+def _sleeper(*words: str) -> subprocess.Popen:
+    """A process that only sleeps, with `words` on its command line, once they show there."""
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", *words], start_new_session=True)
+    deadline = time.monotonic() + 10
+    while words[0] not in prefect_env._command_line(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return proc
