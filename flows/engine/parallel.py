@@ -71,9 +71,12 @@ class Plan:
 
 
 # What a batch worker imports before its first item, about 3 s of a core. A fork server imports it once, and
-# while the batch process is still starting, so each worker forks ready instead of importing it again.
+# while the batch process is still starting, so each worker forks ready instead of importing it again. The
+# last three are imported by an item's first run, not by the modules before them: Prefect's client encodes
+# parameters with fastapi's encoder (0.2 s), the offline interpret model compares with sklearn's metrics.
 WORKER_PRELOAD = ("twinframe.flows.batch", "twinframe.flows.api", "prefect.flow_engine", "prefect.task_engine",
-                  "numpy", "scipy.spatial", "cv2", "open3d", "trimesh", "sklearn.feature_extraction.text")
+                  "numpy", "scipy.spatial", "cv2", "open3d", "trimesh", "sklearn.feature_extraction.text",
+                  "twinframe.flows.engine.prefect_flows", "fastapi.encoders", "sklearn.metrics.pairwise")
 DASK_PRELOAD = ("distributed", "prefect_dask")      # what a LocalCluster's workers import besides
 
 
