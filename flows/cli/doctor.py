@@ -137,6 +137,11 @@ def _prefect_row(port: int) -> dict:
         return _row("system", "prefect server", ok, f"PREFECT_API_URL={url}: {detail}")
     from twinframe.flows.engine import prefect_env
     up = prefect_env.server_healthy(port)
+    if up and not prefect_env.runs_our_server(f"http://127.0.0.1:{port}/api"):
+        return _row("system", "prefect server", True,
+                    f"local server on 127.0.0.1:{port} running, not started by this twinframe: its SQLite answers "
+                    "concurrent writers 503 (retried 2-4 s later); if it is twinframe's, restart it with "
+                    "`twinframe prefect stop` and `twinframe prefect start`")
     return _row("system", "prefect server", True,
                 f"local server on 127.0.0.1:{port} {'running' if up else 'not running (the first run starts it)'}")
 

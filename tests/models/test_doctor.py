@@ -74,3 +74,14 @@ def test_the_command_prints_json_and_fails_on_a_selected_backend_that_cannot_run
     assert args.func(args) == 1
     text = capsys.readouterr().out
     assert "interpret: anthropic *" in text and "export ANTHROPIC_API_KEY" in text
+
+
+def test_a_local_server_an_earlier_twinframe_started_is_named_with_how_to_restart_it(monkeypatch):
+    from twinframe.flows.engine import prefect_env
+    monkeypatch.delenv("PREFECT_API_URL", raising=False)
+    monkeypatch.setattr(prefect_env, "server_healthy", lambda port: True)
+    monkeypatch.setattr(prefect_env, "runs_our_server", lambda url: False)
+    row = doctor._prefect_row(4200)
+    assert row["ok"] and "not started by this twinframe" in row["detail"] and "twinframe prefect stop" in row["detail"]
+    monkeypatch.setattr(prefect_env, "runs_our_server", lambda url: url == "http://127.0.0.1:4200/api")
+    assert doctor._prefect_row(4200)["detail"] == "local server on 127.0.0.1:4200 running"
