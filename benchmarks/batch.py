@@ -6,6 +6,8 @@ batches, seconds behind, into the SQLite the next batch needs), and the cached b
 the cold ones, as a user re-running straight away meets it. Prints a table, then one RESULT line.
 
     .venv/bin/python benchmarks/batch.py [--tasks 4] [--seeds 4] [--workers 2] [--port 4200] [--records 10000]
+                                         [--repeats 1]   (the fastest of N timings of each batch; the
+                                                          figures move by a fifth from run to run on 2 cores)
 """
 from __future__ import annotations
 
@@ -201,6 +203,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--port", type=int, default=4200)
     ap.add_argument("--records", type=int, default=10000)
+    ap.add_argument("--repeats", type=int, default=1, help="time each batch this many times and keep the fastest")
     args = ap.parse_args()
     sys.path.insert(0, str(REPO))
     from twinframe.flows.engine import prefect_env
@@ -215,13 +218,23 @@ def main() -> None:
     n = args.tasks * args.seeds
     w = str(args.workers)
 
-    serial_s, serial = timed_batch("serial", path, work / "serial", env, "--workers", "1")
-    workers_s, _ = timed_batch("workers", path, work / "workers", env, "--workers", w)
-    cluster_s, _ = timed_batch("cluster", path, work / "cluster", env, "--cluster", f"local:{w}")
+    def best(label: str, store: str, *extra: str, cold: bool = True, settled: bool = True) -> tuple[float, dict]:
+        """The fastest of --repeats timings (a cold one on a fresh store each time), as the other benchmarks."""
+        runs = []
+        for k in range(args.repeats):
+            dt, out = timed_batch(label, path, work / (f"{store}{k}" if cold and k else store), env, *extra,
+                                  settled=settled)
+            runs.append((dt, out, CPU_S[label], CPU_S[label + " server"]))
+        dt, out, CPU_S[label], CPU_S[label + " server"] = min(runs, key=lambda r: r[0])
+        return dt, out
+
+    serial_s, serial = best("serial", "serial", "--workers", "1")
+    workers_s, _ = best("workers", "workers", "--workers", w)
+    cluster_s, _ = best("cluster", "cluster", "--cluster", f"local:{w}")
     # right after the cold batches, as a user re-running at once meets it: the server still writes their records
     hot_s, _ = timed_batch("cached at once", path, work / "serial", env, settled=False)
-    cached_s, cached = timed_batch("cached", path, work / "serial", env)              # default: the cores here
-    cached_serial_s, cached_serial = timed_batch("cached serial", path, work / "serial", env, "--workers", "1")
+    cached_s, cached = best("cached", "serial", cold=False)                            # default: the cores here
+    cached_serial_s, cached_serial = best("cached serial", "serial", "--workers", "1", cold=False)
     hits = [(r["ran"], r["cached"]) for r in cached["runs"] + cached_serial["runs"]]
     if any(ran for ran, _ in hits):
         print(f"  note: the cached re-runs computed stages: {hits}", file=sys.stderr)
