@@ -93,6 +93,10 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
         elif float(getattr(reg, "feature_hollow_m", 0.0)) > 0:
             hollow = every[grow_hollow(every, labels, prior, cfg.neck_fraction)] if cfg.scoop_growth else pts
             rim = refit_hollow(hollow, prior, 2.0 * cfg.max_refit_deg)   # a rim all round holds a larger tilt
+    if rim is None and cfg.refit and feature_type == "plane" and len(pts) < cfg.min_points:
+        seeded = _face_of_few(pts, nrm, prior, every, every_nrm, cfg)
+        if seeded is not None:          # a few labels on a real face larger than the twin's: that face is fitted
+            pts, nrm = seeded, None
     if rim is None and (not cfg.refit or (feature_type == "plane" and len(pts) < cfg.min_points)):
         support = min(1.0, len(pts) / max(cfg.min_points, 1))
         return _frame(prior, feature_type, 0.5 * fit_quality * support, len(pts), 0.0, extent)
@@ -107,7 +111,8 @@ def fit_frame(reg, feature_type: str, cfg: FrameConfig, twin: TwinFeature | None
             agree *= cfg.unseen_opening
     elif feature_type == "plane":
         seen = getattr(reg, "patch_seen_share", (1.0, 1.0)) if axis is None else (1.0, 1.0)
-        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, seen, cfg, every, every_nrm)
+        sensor = np.asarray(reg.transforms.get("sensor2cloud", np.eye(4)), np.float64)[:3, 3]
+        T, residual, agree, n_used, extent_fit = _plane(pts, nrm, prior, seen, cfg, every, every_nrm, sensor)
         extent = extent_fit or extent
         if axis is not None:            # a vessel's bottom is centred on its axis, whatever part of it is seen
             T = T.copy()
@@ -166,7 +171,7 @@ def _prior(reg, feature_type: str, twin: TwinFeature | None) -> np.ndarray:
                         f"feature2cloud_prior; re-run the register stage")
 
 
-def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
+def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None, sensor=None):
     z0, o0 = prior[:3, 2], prior[:3, 3]
     cand = pts
     if nrm is not None:
@@ -200,6 +205,7 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
     # the patch's footprint: the face itself when it is well seen, else every labelled point (a thin
     # rim's top is a few noisy normals, its walls project onto the same ring)
     foot = cand if len(cand) >= max(cfg.min_points, 0.3 * len(pts)) else pts
+    on_face = foot is cand
     rel = foot - c
     u, v = rel @ x, rel @ y
     # an elongated footprint is cut to its wide part: a blade ends where it narrows into its neck
@@ -220,6 +226,11 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
     # along a blade that narrows, the centre is its area's centre (the mean of its evenly spread points)
     mid_u = 0.5 * (lo_u + hi_u) if along != 0 else float(np.mean(u[wide]))
     mid_v = 0.5 * (lo_v + hi_v) if along != 1 else float(np.mean(v[wide]))
+    # the twin's pose only predicts what the sensor sees (its own recess, or a pose a few degrees off at a grazing
+    # angle, may hide its patch): a flat real face whose borders nothing in front of it hides was seen whole
+    if min(seen_share) < cfg.seen_share and sensor is not None and every is not None and on_face \
+            and len(foot) >= 3 * cfg.min_points and _seen_whole(foot, z, every, sensor, cfg.plane_inlier_m):
+        seen_share = (1.0, 1.0)
     mid_u = mid_u if seen_share[0] >= cfg.seen_share else float((o0 - c) @ x)
     mid_v = mid_v if seen_share[1] >= cfg.seen_share else float((o0 - c) @ y)
     origin = c + x * mid_u + y * mid_v
@@ -243,6 +254,58 @@ def _plane(pts, nrm, prior, seen_share, cfg, every=None, every_nrm=None):
     origin = origin + z * layer
     residual = float(np.sqrt(np.mean(((inl - origin) @ z) ** 2)))
     return frame_from_axes(origin, z, x, z_is_unit=True), residual, agree, len(inl), extent
+
+
+def _seen_whole(face: np.ndarray, z: np.ndarray, every: np.ndarray, sensor: np.ndarray, tol_m: float,
+                n_sectors: int = 16, max_hidden: float = 0.125) -> bool:
+    """Whether the sensor at `sensor` (3,) saw the whole of the face `face` (K, 3, on a plane of normal z that
+    faces the sensor): on the plane just beyond the face's border in every sector round its middle, nothing of
+    the real cloud `every` (N, 3) lies in front of the plane on the line of sight (at most max_hidden of the
+    sectors). A face cut short by an occluder (a recessed bottom behind its foot ring, a face behind another
+    part) has that occluder in front of its border; a flat face cut by nothing ends where the face ends."""
+    m = face.mean(0)
+    if float(z @ (sensor - m)) <= 0.0:
+        return False
+    x = orthogonal_unit(np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0]), z)
+    y = np.cross(z, x)
+    rel = face - m
+    u, v = rel @ x, rel @ y
+    sector = np.floor((np.arctan2(v, u) + np.pi) / (2 * np.pi) * n_sectors).astype(np.int64) % n_sectors
+    r = np.hypot(u, v)
+    front = (every - m) @ z > 2.0 * tol_m           # in front of the plane: the face's own points hide nothing
+    ray = every[front] - sensor
+    hidden = 0
+    for k in range(n_sectors):
+        reach = r[sector == k]
+        if not len(reach):
+            hidden += 1                       # a sector without face points: not seen there
+            continue
+        a = 2 * np.pi * (k + 0.5) / n_sectors - np.pi
+        probe = m + (float(reach.max()) + 2.0 * tol_m) * (np.cos(a) * x + np.sin(a) * y)
+        d = probe - sensor
+        length = float(np.linalg.norm(d))
+        d = d / length
+        along = ray @ d
+        lateral = np.linalg.norm(ray - np.outer(along, d), axis=1)
+        hidden += int(((lateral < tol_m) & (along > 0.0) & (along < length - 2.0 * tol_m)).sum() >= 2)
+    return hidden <= max_hidden * n_sectors
+
+
+def _face_of_few(pts, nrm, prior, every, every_nrm, cfg) -> np.ndarray | None:
+    """The real face that a few labelled points (fewer than min_points) lie on, grown over the real points, when at
+    least 3 of them face the prior's normal and the face reaches min_points; else None. A twin whose face is
+    small beside the real one's (another make's head, the twin scaled to the whole tool) labels only the few
+    real points its own face covers, too few to fit a plane on, while the real face they lie on is well seen."""
+    if nrm is None or every_nrm is None or len(pts) < 3:
+        return None
+    facing = nrm @ prior[:3, 2] > np.cos(np.radians(cfg.normal_agreement_deg))
+    if facing.sum() < 3:
+        return None
+    n = nrm[facing].mean(0)
+    n /= max(float(np.linalg.norm(n)), 1e-12)
+    grown = _grow_face(pts[facing], every, every_nrm, n, pts[facing].mean(0), 3.0 * cfg.plane_inlier_m,
+                       cfg.normal_agreement_deg)
+    return grown if grown is not None and len(grown) >= cfg.min_points else None
 
 
 def _turn_to_axis(every, normals, prior, extent, cfg, rim: bool):

@@ -420,3 +420,58 @@ def test_a_scoop_labelled_only_toward_its_tip_grows_to_its_neck_and_is_centred_o
         got[grow] = off, _angle(np.array(frame.z_axis), truth[:3, 2])
     assert np.linalg.norm(got[True][0]) < 0.004 and got[True][1] < 3.0
     assert got[False][0][0] > 0.006          # the labels' own rim: pulled toward the tip
+
+
+def _head(truth, radius, rng, n_face=900):
+    """A hammer head's flat face (disk of `radius` in frame `truth`, z to the sensor) with the head's round side
+    behind it: (points, normals) in the cloud's frame."""
+    face, face_n = _disk(truth, radius, n_face, rng, noise=0.0004)
+    a, h = rng.uniform(0, 2 * np.pi, 900), -rng.uniform(0.002, 0.04, 900)
+    side = np.stack([radius * np.cos(a), radius * np.sin(a), h], 1)
+    side_n = np.stack([np.cos(a), np.sin(a), np.zeros(900)], 1)
+    return (np.concatenate([face, side @ truth[:3, :3].T + truth[:3, 3]]),
+            np.concatenate([face_n, side_n @ truth[:3, :3].T]))
+
+
+def test_a_few_labels_on_a_real_face_larger_than_the_twins_fit_that_whole_face():
+    """A twin head of other proportions labels only a few real points, near the real face's border: the face they
+    lie on is fitted, not the twin's pose (which lies 10 mm and 18 deg off)."""
+    rng = np.random.default_rng(11)
+    truth = frame_matrix([0.03, -0.01, 0.48], [-0.1, 0.3, -1.0], [1, 0, 0])
+    pts, nrm = _head(truth, 0.016, rng)
+    rel = pts - truth[:3, 3]
+    on_face = np.abs(rel @ truth[:3, 2]) < 0.001
+    labels = on_face & (rel @ truth[:3, 0] > 0.013)                 # a few points at one border of the face
+    labels &= np.cumsum(labels) <= 10
+    prior = truth.copy()
+    prior[:3, :3] = _rot([0, 1, 0], 18.0) @ truth[:3, :3]
+    prior[:3, 3] += truth[:3, 0] * 0.01
+    frame = fit_frame(_registration(pts, nrm, labels, prior, extent=0.012), "plane", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.0015
+    assert _angle(frame.z_axis, truth[:3, 2]) < 2.0
+    assert frame.confidence > 0.4 and frame.n_points > 100
+
+
+def test_a_face_the_twin_calls_unseen_is_centred_on_the_real_face_unless_an_occluder_cuts_its_border():
+    """The twin's pose says the sensor sees none of its patch (a grazing view a few degrees off): a real face whose
+    borders nothing in front of it hides was seen whole and gives the centre; cut by an occluder in front, the
+    part seen is not the whole face, and the pose's centre is kept along the axis it cuts."""
+    from dataclasses import replace
+    rng = np.random.default_rng(12)
+    truth = frame_matrix([0.0, 0.0, 0.5], [0.0, 0.0, -1.0], [1, 0, 0])
+    prior = truth.copy()
+    prior[:3, 3] += [0.004, 0.0, 0.0]
+    pts, nrm = _head(truth, 0.012, rng)
+    labels = np.abs((pts - truth[:3, 3]) @ truth[:3, 2]) < 0.001
+    unseen = dict(patch_seen_share=(0.0, 0.0), feature_size_xy_m=(0.024, 0.024))
+    frame = fit_frame(replace(_registration(pts, nrm, labels, prior, extent=0.024), **unseen), "plane", FrameConfig())
+    assert np.linalg.norm(np.array(frame.origin) - truth[:3, 3]) < 0.001
+    # the face's +x half hidden by a plate 30 mm in front of it: only the -x half is seen
+    keep = ~labels | (pts[:, 0] < 0.0)
+    g = np.stack(np.meshgrid(np.linspace(0.0, 0.03, 25), np.linspace(-0.03, 0.03, 49)), -1).reshape(-1, 2)
+    plate = np.column_stack([g * 0.47 / 0.5, np.full(len(g), 0.47)])
+    pts2 = np.concatenate([pts[keep], plate])
+    nrm2 = np.concatenate([nrm[keep], np.tile([0.0, 0.0, -1.0], (len(plate), 1))])
+    lab2 = np.r_[labels[keep], np.zeros(len(plate), bool)]
+    frame = fit_frame(replace(_registration(pts2, nrm2, lab2, prior, extent=0.024), **unseen), "plane", FrameConfig())
+    assert abs(frame.origin[0] - prior[0, 3]) < 0.001               # the pose's centre across the cut

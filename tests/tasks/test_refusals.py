@@ -110,3 +110,29 @@ def test_a_frame_the_cloud_does_not_show_near_the_feature_is_refused():
         refuse_unsure(hidden, cfg.min_confidence)
     rim = weigh(sure, _reg(seen=(0.0, 0.0), ring=0.03))                # a rim is judged by its own refit
     assert rim.confidence == 0.85
+
+
+def test_a_face_the_twins_pose_hides_is_kept_when_the_real_points_show_it_facing_the_sensor():
+    """The twin's pose predicts none of its patch seen (its own recess hides it at 70 deg), yet the cloud shows a
+    face on the frame's plane facing the sensor: the gate keeps the frame. The same frame turned away from the
+    sensor (a pose upside down: the cloud's normals point against its z) finds no such face and is refused."""
+    from dataclasses import replace
+
+    from twinframe.core.artifacts import PointCloud
+    from twinframe.tasks.register.stage import Registration
+
+    cfg = FrameConfig()
+    rng = np.random.default_rng(5)
+    r, a = 0.02 * np.sqrt(rng.random(600)), rng.uniform(0, 2 * np.pi, 600)
+    face = np.stack([r * np.cos(a), r * np.sin(a), 0.5 + rng.normal(0, 0.0005, 600)], 1)
+    cloud = PointCloud(face, np.tile([0.0, 0.0, -1.0], (600, 1)), None, np.ones(600, np.int32))
+    reg = replace(Registration({}, 0.9, 0.001, cloud, "plane", 0.04, "default", ()),
+                  patch_seen_share=(0.0, 0.0), feature_size_xy_m=(0.04, 0.04))
+    facing = FeatureFrame(feature_type="plane", origin=(0.0, 0.0, 0.5), x_axis=(1.0, 0.0, 0.0),
+                          y_axis=(0.0, -1.0, 0.0), z_axis=(0.0, 0.0, -1.0), confidence=0.7, n_points=600,
+                          fit_residual_m=0.0005)
+    kept = weigh_evidence(facing, reg, cfg.min_feature_coverage, cfg.unseen_face)
+    assert refuse_unsure(kept, cfg.min_confidence).confidence == 0.7
+    away = weigh_evidence(_frame(0.7), reg, cfg.min_feature_coverage, cfg.unseen_face)     # z (0, 0, 1)
+    with pytest.raises(RefusalError):
+        refuse_unsure(away, cfg.min_confidence)
