@@ -22,11 +22,7 @@ def tip_support(poses: Poses, twin_points: np.ndarray, feature2twin: np.ndarray,
     The cylinder about the tip's axis has the radius of the twin's own material within depth_m (twin metres)
     behind its tip (scaled, with a margin for another make's thicker nose). Real points in it from depth_m
     behind the tip to half depth_m ahead of it (the real tool may be longer) support the tip, up to
-    min_points; points farther ahead say the tip lies inside the object: as many as behind take it all. The
-    support falls, too, with the gap between the tip and the front of those points, to nothing at depth_m: a
-    pose whose tip sits in the air beyond the real tool's end (the twin's chuck laid past the real body's
-    back, on its side) catches the body's far end in the cylinder's depth, yet the frame stage would find no
-    tip on that axis."""
+    min_points; points farther ahead say the tip lies inside the object: as many as behind take it all."""
     o, z = feature2twin[:3, 3], feature2twin[:3, 2]
     rel = twin_points - o
     t = rel @ z
@@ -44,11 +40,7 @@ def tip_support(poses: Poses, twin_points: np.ndarray, feature2twin: np.ndarray,
         r = cloud_points - tip
         d = r @ axis
         inside = np.linalg.norm(r - np.outer(d, axis), axis=1) < s * radius
-        back = inside & (d > -s * depth_m) & (d <= 0.5 * s * depth_m)
-        behind = int(back.sum())
+        behind = int((inside & (d > -s * depth_m) & (d <= 0.5 * s * depth_m)).sum())
         ahead = int((inside & (d > 0.5 * s * depth_m)).sum())
         out[h] = min(1.0, behind / max(min_points, 1)) * max(0.0, 1.0 - ahead / max(behind, 1))
-        if behind >= 3:                 # the front of the real material behind the tip (its 3rd point: not an outlier)
-            front = float(np.sort(d[back])[-3])
-            out[h] *= float(np.clip(1.0 + front / (s * depth_m), 0.0, 1.0)) if front < 0 else 1.0
     return out

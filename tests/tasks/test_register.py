@@ -307,18 +307,3 @@ def test_a_hollow_labelled_only_up_to_part_of_its_near_wall_is_framed_at_its_rim
     assert np.degrees(np.arccos(T[2, 2])) < 2.0
     assert np.linalg.norm(T[:2, 3]) < 0.0015 and abs(T[2, 3]) < 0.0015
 
-
-def test_a_tip_in_the_air_beyond_the_real_tools_end_is_not_borne_out_by_the_body_behind_it():
-    """A pose whose tip sits 5 cm past the real tool's end (the twin's chuck laid beyond the real body) still
-    catches the body's end in the cylinder's depth; the gap to that material says the frame stage would find no
-    tip there, so its support falls with it, while a tip at the material's end keeps it all."""
-    from twinframe.tasks.register.align import Poses
-    from twinframe.tasks.register.tip import tip_support
-
-    rng = np.random.default_rng(4)
-    twin, tip = _drill_like(rng)
-    cloud = _drill_like(rng)[0]
-    poses = Poses(np.ones(2), np.stack([np.eye(3), np.eye(3)]), np.array([[0, 0, 0], [0.05, 0, 0]], float))
-    support = tip_support(poses, twin, tip, cloud, 0.06)
-    assert support[0] > 0.99                          # the material ends at the tip
-    assert support[1] < 0.3                           # before, 1: the body's end lies within the cylinder's depth
