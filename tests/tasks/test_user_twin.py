@@ -182,3 +182,53 @@ def test_a_twin_backend_that_draws_its_own_images_refuses_a_twin_mesh():
     drawing = SimpleNamespace(settings=SimpleNamespace(kind="openai"), make_twins=lambda spec, cfg: None)
     with pytest.raises(ConfigError, match=r"twin.mesh: the openai twin backend draws its own images.*procedural"):
         make_twins(spec, TwinConfig(), drawing, user=_user(make_object("hammer"), [[0.056, 0.0, 0.3]]))
+
+
+def _coarse_cup(domed_double_bottom: bool = False) -> trimesh.Trimesh:
+    """An open cup 90 mm tall whose wall is one strip of faces from its rim to its foot (as coarse CAD and
+    low-poly meshes are); with domed_double_bottom its underside bulges 0.6 mm and its faces are doubled with the
+    other winding (a mesh of double-sided faces)."""
+    wall = trimesh.creation.annulus(r_min=0.036, r_max=0.04, height=0.09, sections=32)
+    wall.apply_translation([0, 0, 0.045])
+    base = trimesh.creation.cylinder(radius=0.04, height=0.006, sections=32)
+    base.apply_translation([0, 0, 0.003])
+    parts = [wall, base]
+    if domed_double_bottom:
+        base = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(base.vertices, base.faces, 0.004), process=False)
+        v = np.array(base.vertices)
+        bot = v[:, 2] < 1e-6
+        v[bot, 2] = -0.0006 * (1 - (np.linalg.norm(v[bot, :2], axis=1) / 0.04) ** 2)
+        base = trimesh.Trimesh(v, base.faces, process=False)
+        under = base.faces[base.triangles_center[:, 2] < 1e-6]
+        parts = [wall, base, trimesh.Trimesh(base.vertices, under[:, ::-1], process=False)]
+    return trimesh.util.concatenate(parts)
+
+
+def _mesh_user(tm: trimesh.Trimesh, points=()) -> UserTwinMesh:
+    v = np.asarray(tm.vertices, np.float64)
+    return UserTwinMesh(Mesh(v, np.asarray(tm.faces), np.zeros(len(v), np.int64)),
+                        np.asarray(points, np.float64).reshape(-1, 3), "cup.stl", "m")
+
+
+@pytest.mark.parametrize("marked", [True, False])
+def test_a_rim_on_a_coarse_wall_is_a_band_at_the_rim_not_the_whole_wall(marked):
+    # a wall face that reaches from the rim to the foot touches the rim's band; were it the opening's part, the
+    # twin images would show the whole wall as the opening and its frame would be fitted to the wall
+    a = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+    rim = np.stack([0.038 * np.cos(a), 0.038 * np.sin(a), np.full_like(a, 0.09)], 1) if marked else ()
+    tool = user_tool(_mesh_user(_coarse_cup(), rim), "cup", "opening", "plane", "opening", REGION)
+    T = tool.features["opening"].feature2object
+    assert np.allclose(T[:3, 3], [0, 0, 0.09], atol=1e-3) and T[2, 2] > 0.999
+    depth = (T[:3, 3] - tool.vertices[tool.part == 1]) @ T[:3, 2]
+    assert depth.max() < 0.012                        # a band of about twice feature_radius_m below the rim
+    assert np.any(tool.part == 0) and ((T[:3, 3] - tool.vertices[tool.part == 0]) @ T[:3, 2]).max() > 0.08
+
+
+def test_a_doubled_underside_is_the_foot_not_body_at_the_level_it_stands_on():
+    # the faces doubled under a slightly domed bottom lie a little beyond the support plane's centre; as body they
+    # would be the tool's surface nearest the table, and the twin images would show the body as the bottom
+    tool = user_tool(_mesh_user(_coarse_cup(domed_double_bottom=True)), "cup", "bottom", "plane", "bottom", REGION)
+    T = tool.features["bottom"].feature2object
+    assert T[2, 2] < -0.999 and np.linalg.norm(T[:2, 3]) < 0.002
+    height = (tool.vertices - T[:3, 3]) @ -T[:3, 2]
+    assert height[tool.part == 0].min() > 0.003       # no body at the level it stands on

@@ -53,7 +53,9 @@ def user_tool(user: UserTwinMesh, category: str, feature_key: str, feature_type:
     whole mesh."""
     v = np.asarray(user.mesh.vertices, np.float64)
     f = np.asarray(user.mesh.faces, np.int64)
-    if ROLES.get(feature_key) == "support":   # the foot round it must be faces of its own (see _with_foot)
+    # a support face's foot round it, and a rim's band, must be faces of their own (see _with_foot, _region): a
+    # coarse mesh's wall is a few faces from its rim to its foot, and any face touching the band would join it
+    if ROLES.get(feature_key) in ("support", "mouth"):
         v, f = trimesh.remesh.subdivide_to_size(v, f, FOOT_FRAC * float(np.linalg.norm(np.ptp(v, axis=0))) / 2,
                                                 max_iter=6)
     tm = trimesh.Trimesh(v, f, process=False)
@@ -109,7 +111,9 @@ def _with_foot(tm, region: np.ndarray, feature2object: np.ndarray, size: float) 
     up = d @ -feature2object[:3, 2]
     radial = np.linalg.norm(d - np.outer(d @ feature2object[:3, 2], feature2object[:3, 2]), axis=1)
     reach = float(radial[region].max()) + FOOT_FRAC * size        # the footprint's outer radius, and a little
-    foot = (up >= -1e-4) & (up <= FOOT_FRAC * size) & (radial <= reach)
+    # nothing lies beyond the face it stands on (a hull plane), so whatever is at its level is the foot too: a second
+    # layer of faces on the face (a mesh of double-sided faces, wound the other way) would else be body
+    foot = (up <= FOOT_FRAC * size) & (radial <= reach)
     return region | foot
 
 
@@ -137,16 +141,16 @@ def _closest(scene, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _region(tm, snapped: np.ndarray, tri: np.ndarray, feature_type: str, s: RegionSettings,
             ring: tuple[np.ndarray, np.ndarray, float] | None) -> np.ndarray:
     """(M,) bool: the faces of the feature. The faces the points lie on and those within feature_radius_m of
-    them; for a rim, every face near the circle they mark; for a plane, only faces facing like those, then grown
-    over the flat region they belong to."""
+    them; for a rim, every face near the plane of the circle they mark, within the circle and a little past it;
+    for a plane, only faces facing like those, then grown over the flat region they belong to."""
     f, v = tm.faces, tm.vertices
     corners = np.concatenate([v[f], tm.triangles_center[:, None, :]], axis=1)       # (M, 4, 3)
-    if ring is not None:
-        centre, n, r = ring
+    if ring is not None:          # the rim: the material at the opening's level, out to a little past its circle
+        centre, n, r = ring         # (a rim that is not round, a measuring cup's, strays inside the fitted circle)
         d = corners - centre
         h = d @ n
-        radial = np.linalg.norm(d - h[..., None] * n, axis=-1) - r
-        return (np.sqrt(radial ** 2 + h ** 2) <= 2 * s.feature_radius_m).any(axis=1)
+        radial = np.linalg.norm(d - h[..., None] * n, axis=-1)
+        return ((np.abs(h) <= 2 * s.feature_radius_m) & (radial <= r + 2 * s.feature_radius_m)).any(axis=1)
     near = np.zeros(len(f), bool)
     near[tri] = True
     d, _ = spatial.cKDTree(snapped).query(corners.reshape(-1, 3), k=1)
