@@ -61,3 +61,19 @@ def test_scores_round_trip_with_their_feature_type():
     twins = twins_for(*HAMMER)
     out = score(twins, _part_masks(twins, [[twins.scene.feature_part]] * 4), spec_for(*HAMMER), ScoreConfig(), default_backend('score'))
     assert Scores.from_parts(out.parts()) == out
+
+
+def test_a_mask_mostly_off_the_twins_feature_part_scores_zero_and_another_view_is_chosen():
+    # GrabCut from the box of a thin rim or a hidden bottom can spread over the body; such a mask is not the
+    # feature, however flat or well filled it is
+    twins = twins_for(*HAMMER)
+    face = twins.scene.feature_part
+    head = next(k for k, v in twins.scene.part_names.items() if v == "head")
+    masks = _part_masks(twins, [[head], [face], [head], [head]])
+    out = score(twins, masks, spec_for(*HAMMER), ScoreConfig(), default_backend('score'))
+    assert out.chosen == 1
+    for k in (0, 2, 3):
+        assert out.candidates[k].score == 0.0 and "0% of the mask lies on the twin's feature part" in \
+            out.candidates[k].reason
+    with pytest.raises(PipelineError, match=r"min_score.*stages.score.min_on_feature"):
+        score(twins, _part_masks(twins, [[head]] * 4), spec_for(*HAMMER), ScoreConfig(), default_backend('score'))
