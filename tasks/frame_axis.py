@@ -142,7 +142,9 @@ def ring_end(points: np.ndarray, normals: np.ndarray, labelled: np.ndarray, face
     t_l = rel @ a
     at_end = np.abs(t_l - level) < end_share * span
     across = rel[at_end] - np.outer(t_l[at_end], a)
-    if at_end.sum() < 30 or not _round_about(across, a):
+    # a rim seen past what pours into it (a bottle's neck, its stream) misses the arc they hide: three quarters
+    # of the way round, at one distance, is a ring all the same
+    if at_end.sum() < 30 or not _round_about(across, a, min_share=0.75):
         return None
     radius = np.linalg.norm(across, axis=1)
     outer = float(np.percentile(radius, 95))
@@ -235,17 +237,17 @@ def _labelled_end(points, normals, labelled, face_z, scale_floor_m, min_tilt_deg
     return None
 
 
-def _round_about(across: np.ndarray, a: np.ndarray, n_sectors: int = 36) -> bool:
+def _round_about(across: np.ndarray, a: np.ndarray, n_sectors: int = 36, min_share: float = 0.9) -> bool:
     """Whether points, given as their offsets (K, 3) across the axis direction a, go all round the axis at
-    about one distance: nearly every sector holds some, and the farthest reach of most sectors is within a
-    quarter of the others' (a vessel's end or rim; a box's end or a pair of jaws is not)."""
+    about one distance: nearly every sector (min_share of them) holds some, and the farthest reach of most
+    sectors is within a quarter of the others' (a vessel's end or rim; a box's end or a pair of jaws is not)."""
     if len(across) < 30:
         return False
     e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     ang = np.arctan2(across @ np.cross(a, e1), across @ e1)
     sector = np.floor((ang + np.pi) / (2 * np.pi) * n_sectors).astype(int) % n_sectors
-    if len(np.unique(sector)) < 0.9 * n_sectors:
+    if len(np.unique(sector)) < min_share * n_sectors:
         return False
     r = np.linalg.norm(across, axis=1)
     reach = np.array([r[sector == k].max() for k in np.unique(sector)])

@@ -107,3 +107,20 @@ def test_labels_along_the_middle_of_a_wall_are_no_end():
     tri = trimesh.Trimesh(v, np.asarray(twin.mesh.faces), process=False)
     pts, face = trimesh.sample.sample_surface_even(tri, 6000, seed=0)
     assert ring_end(pts, tri.face_normals[face], middle, np.cross(z, [1.0, 0, 0])) is None
+
+
+def test_an_opening_labelled_inside_its_rim_past_a_pouring_bottle_is_still_the_opening():
+    """What pours into the vessel (a bottle's neck, its stream) hides an arc of the rim in the twin image: the
+    labels go three quarters of the way round, and the opening is still the end across the axis."""
+    from twinframe.tasks.register.twin import sample_twin
+    from twinframe.tasks.register.twin_frame import complete_feature
+    twin, gt = _inner_rim_labelled("mug", 2)
+    v = np.asarray(twin.mesh.vertices)
+    rel = v - gt[:3, 3]
+    ang = np.degrees(np.arctan2(rel @ gt[:3, 1], rel @ gt[:3, 0]))
+    kept = (np.asarray(twin.mesh.part) == 1) & (np.abs(ang - 90.0) > 35.0)       # a 70 deg arc hidden
+    twin = TwinFeature(Mesh(v, np.asarray(twin.mesh.faces), kept.astype(np.int64)), v[kept], "plane", view=-1,
+                       backend="shapes")
+    T, extent, region = complete_feature(twin, sample_twin(twin, 0.0025, 0))
+    assert np.degrees(np.arccos(np.clip(T[:3, 2] @ gt[:3, 2], -1, 1))) < 3.0
+    assert np.linalg.norm(T[:3, 3] - gt[:3, 3]) < 0.006
