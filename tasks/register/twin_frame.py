@@ -193,6 +193,7 @@ def _edge(L, S, o, centre, spacing, size):
     near = (dist < rho) & (tau > t_lab.min() - rho) & (tau < t_lab.max() + rho)
     z = orthogonal_unit(-perp[near].mean(0), x) if near.sum() >= 10 and np.linalg.norm(perp[near].mean(0)) > 1e-4 \
         else orthogonal_unit(o, x)
+    z = _across_blade(z, x, S, tau, dist, t_lab, rho, c)
     y = np.cross(z, x)
     zeta, eta = rel @ z, rel @ y
     band = float(np.clip(0.02 * size, 0.003, 0.01))
@@ -228,6 +229,49 @@ def _edge(L, S, o, centre, spacing, size):
     if not run.any():
         return frame_from_axes(origin, z, x, z_is_unit=True), float(hi_t - lo_t), L
     return frame_from_axes(origin, z, x, z_is_unit=True), float(np.ptp(tau[run])), S[run]
+
+
+BLADE_THIN = 0.25          # material near an edge this much thinner than wide is a blade
+OUT_OF_BLADE_DEG = 45.0    # an edge's z farther than this out of its blade's plane points out of a face, not an edge
+SIDE_SHARE = 0.1           # an offset across the blade under this share of its width tells no side (the
+#                            surface sample spacing, 1-3 mm, is about 5 % of a 20-40 mm blade)
+
+
+def _across_blade(z, x, S, tau, dist, t_lab, rho, c):
+    """z itself, or, when the material along the labels is a blade (thin across, wide in its plane) and z points
+    out of the blade's face (labels that cover the whole face, not a strip along one side: their nearby material
+    surrounds them and says nothing), the direction across the blade in its plane towards the edge: a knife's
+    edge runs along one long side, its z from the spine to that side (docs/design.md). The side is the one the
+    labels lean to, else the one away from the handle (a knife's handle lies in line with its spine); raises
+    ConfigError when neither tells, since either guess may be the spine."""
+    blade = (dist < 2 * rho) & (tau > t_lab.min()) & (tau < t_lab.max())
+    if blade.sum() < 30:
+        return z
+    n = np.linalg.eigh(np.cov((S[blade] - S[blade].mean(0)).T))[1][:, 0]
+    w = orthogonal_unit(np.cross(n, x), x)
+    lo, hi = np.percentile(S[blade] @ w, [2, 98])              # spreads without the odd end of a bolster
+    width, middle = float(hi - lo), 0.5 * float(lo + hi)
+    thick = float(np.subtract(*np.percentile(S[blade] @ n, [98, 2])))
+    if thick > BLADE_THIN * width or abs(float(z @ n)) < np.sin(np.radians(OUT_OF_BLADE_DEG)):
+        return z                                          # no blade, or z already lies across it
+    lean = float(c @ w) - middle
+    if abs(lean) >= SIDE_SHARE * width:
+        return w if lean > 0 else -w
+    # the handle just behind the heel (x runs heel to tip) against the blade's heel, where they meet: a blade
+    # that tapers to its tip tilts x a little, and far along it that would shift the two apart
+    heel = t_lab.min()
+    handle = (tau < heel - rho) & (tau > heel - 4 * rho) & (dist < 4 * rho)
+    at_heel = blade & (tau < heel + 2 * rho)
+    if handle.sum() >= 30 and at_heel.sum() >= 10:
+        lo, hi = np.percentile(S[at_heel] @ w, [2, 98])
+        off = float(np.mean(S[handle] @ w)) - 0.5 * float(lo + hi)
+        if abs(off) >= SIDE_SHARE * width:
+            return -w if off > 0 else w
+    raise ConfigError(
+        "register: the twin's labelled feature covers the face of its blade rather than one edge, and neither the "
+        "labels nor the handle tell which long side is the edge; the chosen twin image's mask spread over the "
+        "blade (see the segment stage's masks in `twinframe report`), so no edge frame is given rather than one "
+        "that may lie on the spine")
 
 
 def _vertex(L, S, S_n, o, size):

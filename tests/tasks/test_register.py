@@ -306,3 +306,24 @@ def test_a_hollow_labelled_only_up_to_part_of_its_near_wall_is_framed_at_its_rim
     T = found[0]
     assert np.degrees(np.arccos(T[2, 2])) < 2.0
     assert np.linalg.norm(T[:2, 3]) < 0.0015 and abs(T[2, 3]) < 0.0015
+
+
+def test_labels_over_a_blade_face_give_an_edge_frame_across_the_blade_towards_its_edge():
+    # a twin image's mask that spread over the whole blade labels one face of it: the material round the labels
+    # then says nothing about the edge's side, and z would point out of the face (the labels' normal); an edge's
+    # z lies in the blade's plane, on the side away from the handle (in line with the spine)
+    import trimesh
+
+    from twinframe.core.artifacts import Mesh, TwinFeature
+    from twinframe.tasks.register.twin_frame import complete_feature
+
+    knife = shapes.make_object("knife")
+    gt = knife.features["cutting_edge"].feature2object
+    v, f = trimesh.remesh.subdivide_to_size(np.asarray(knife.vertices, float), np.asarray(knife.faces), 0.004,
+                                            max_iter=8)
+    blade_x = knife.vertices[np.isin(knife.part, [p for p, n in knife.part_names.items() if n in ("edge", "blade")])][:, 0]
+    normals = trimesh.Trimesh(v, f, process=False).vertex_normals
+    face = (v[:, 0] > blade_x.min()) & (v[:, 0] < blade_x.max()) & (v[:, 1] > 0) & (normals[:, 1] > 0.7)
+    T, _, _ = complete_feature(TwinFeature(Mesh(v, f, face.astype(np.int64)), v[face], "edge"))
+    assert np.degrees(np.arccos(np.clip(T[:3, 2] @ gt[:3, 2], -1, 1))) < 10.0
+    assert np.linalg.norm(T[:3, 3] - gt[:3, 3]) < 0.005
