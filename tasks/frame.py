@@ -13,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from twinframe.core.artifacts import FeatureFrame, TwinFeature
 from twinframe.core.errors import ConfigError, PipelineError
-from twinframe.core.geometry import frame_from_axes, orthogonal_unit
+from twinframe.core.geometry import basis_across, frame_from_axes, orthogonal_unit
 from twinframe.tasks.frame_axis import revolution_axis
 from twinframe.tasks.frame_rim import grow_hollow, refit_hollow, refit_rim
 
@@ -266,8 +266,7 @@ def _seen_whole(face: np.ndarray, z: np.ndarray, every: np.ndarray, sensor: np.n
     m = face.mean(0)
     if float(z @ (sensor - m)) <= 0.0:
         return False
-    x = orthogonal_unit(np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0]), z)
-    y = np.cross(z, x)
+    x, y = basis_across(z)
     rel = face - m
     u, v = rel @ x, rel @ y
     sector = np.floor((np.arctan2(v, u) + np.pi) / (2 * np.pi) * n_sectors).astype(np.int64) % n_sectors

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from twinframe.core.geometry import frame_from_axes
+from twinframe.core.geometry import basis_across, frame_from_axes
 
 
 @dataclass(frozen=True)
@@ -243,9 +243,8 @@ def _round_about(across: np.ndarray, a: np.ndarray, n_sectors: int = 36, min_sha
     sectors is within a quarter of the others' (a vessel's end or rim; a box's end or a pair of jaws is not)."""
     if len(across) < 30:
         return False
-    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    ang = np.arctan2(across @ np.cross(a, e1), across @ e1)
+    e1, e2 = basis_across(a)
+    ang = np.arctan2(across @ e2, across @ e1)
     sector = np.floor((ang + np.pi) / (2 * np.pi) * n_sectors).astype(int) % n_sectors
     if len(np.unique(sector)) < min_share * n_sectors:
         return False
