@@ -203,12 +203,14 @@ def runs_our_server(url: str) -> bool:
     """True when `url` is the API of the local server twinframe started here (through SERVER_MODULE, so its
     SQLite transactions wait for each other rather than answer concurrent writers 503)."""
     m = re.match(r"^http://(?:127\.0\.0\.1|localhost):(\d+)/api/?$", url or "")
+    if not m:
+        return False
     try:
         pid = int((prefect_home() / "server.pid").read_text())
     except (OSError, ValueError):
         return False
     words = _command_line(pid)
-    return bool(m) and SERVER_MODULE in words and m.group(1) in words
+    return SERVER_MODULE in words and m.group(1) in words
 
 
 def _is_prefect_server(pid: int) -> bool:

@@ -130,13 +130,10 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
         return rows
 
     def _run_stored(indices: list[int]):
-        """(index, row) of the items in `indices`, as they finish, run `stored_at_once` at a time in threads here.
-
-        Such a run only reads the store; most of its time is spent waiting for the Prefect API (about ten
-        calls to create, name, start and end its flow run and publish its artifact), which threads overlap.
-        Each thread runs in a copy of this context, so its run is a subflow of the batch's flow run, as it
-        would be here in sequence (what Prefect's thread pool task runner does for its tasks).
-        """
+        """(index, row) of the items in `indices`, as they finish, run `stored_at_once` at a time in threads here
+        (such a run mostly waits for the Prefect API). Each thread runs in a copy of this context, so its run is
+        a subflow of the batch's flow run, as it would be in sequence (what Prefect's thread pool task runner
+        does for its tasks)."""
         if not indices:
             return
         with ThreadPoolExecutor(max_workers=max(1, min(len(indices), stored_at_once)),
@@ -147,7 +144,6 @@ def batch_flow(items: list, run_one: Callable, *, name: str = "batch", plan: Opt
 
     with tags("twinframe", "flow:batch"):
         return _batch()
-
 
 
 def _run_name(item: Any, i: int) -> str:
